@@ -1,0 +1,109 @@
+//! The one codec: bincode 2 over serde, fixed-width little-endian integers.
+//!
+//! Decoding takes untrusted bytes off the bus, so it is bounded in size and
+//! rejects trailing bytes: a payload is either exactly one message or an error.
+
+use bincode::config::{self, Configuration, Fixint, LittleEndian, Limit};
+use serde::{de::DeserializeOwned, Serialize};
+
+/// Largest message the codec decodes (a roster of many thousand vehicles fits).
+pub const MAX_MESSAGE_BYTES: usize = 16 << 20;
+
+type Config = Configuration<LittleEndian, Fixint, Limit<MAX_MESSAGE_BYTES>>;
+
+const CONFIG: Config = config::standard()
+    .with_little_endian()
+    .with_fixed_int_encoding()
+    .with_limit::<MAX_MESSAGE_BYTES>();
+
+/// A payload that is not a valid message of the expected type.
+#[derive(Debug, thiserror::Error)]
+pub enum DecodeError {
+    #[error("malformed payload: {0}")]
+    Malformed(#[from] bincode::error::DecodeError),
+    #[error("malformed payload: {extra} trailing bytes after the message")]
+    Trailing { extra: usize },
+}
+
+/// Encodes a message.
+pub fn encode<T: Serialize>(message: &T) -> Vec<u8> {
+    bincode::serde::encode_to_vec(message, CONFIG)
+        .expect("encoding a wire type into a Vec cannot fail")
+}
+
+/// Decodes exactly one message from `bytes`.
+pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DecodeError> {
+    let (message, used) = bincode::serde::decode_from_slice(bytes, CONFIG)?;
+    if used != bytes.len() {
+        return Err(DecodeError::Trailing {
+            extra: bytes.len() - used,
+        });
+    }
+    Ok(message)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{Control, Tick, VehicleState};
+
+    #[test]
+    fn state_has_the_documented_byte_layout() {
+        let state = VehicleState {
+            id: 7,
+            step: 258,
+            t: 25.8,
+            x: -1.5,
+            v: 33.3,
+            a: -5.0,
+        };
+        let bytes = encode(&state);
+        assert_eq!(bytes.len(), VehicleState::ENCODED_LEN);
+        assert_eq!(&bytes[0..4], &7u32.to_le_bytes());
+        assert_eq!(&bytes[4..12], &258u64.to_le_bytes());
+        assert_eq!(&bytes[12..20], &25.8f64.to_le_bytes());
+        assert_eq!(&bytes[20..28], &(-1.5f64).to_le_bytes());
+        assert_eq!(&bytes[28..36], &33.3f64.to_le_bytes());
+        assert_eq!(&bytes[36..44], &(-5.0f64).to_le_bytes());
+        assert_eq!(decode::<VehicleState>(&bytes).unwrap(), state);
+    }
+
+    #[test]
+    fn tick_and_control_round_trip() {
+        let tick = Tick { step: 9, t: 0.9 };
+        let bytes = encode(&tick);
+        assert_eq!(bytes.len(), 16);
+        assert_eq!(decode::<Tick>(&bytes).unwrap(), tick);
+        for control in [
+            Control::Start { steps: 36_000 },
+            Control::Stop,
+            Control::Error {
+                message: "vehicle 4 left at step 12".into(),
+            },
+        ] {
+            assert_eq!(decode::<Control>(&encode(&control)).unwrap(), control);
+        }
+        // Variant index first, then the fields.
+        assert_eq!(encode(&Control::Stop), 1u32.to_le_bytes());
+    }
+
+    #[test]
+    fn short_long_and_garbage_payloads_are_errors() {
+        let bytes = encode(&Tick { step: 1, t: 0.1 });
+        assert!(matches!(
+            decode::<Tick>(&bytes[..15]),
+            Err(DecodeError::Malformed(_))
+        ));
+        let mut long = bytes.clone();
+        long.push(0);
+        assert!(matches!(
+            decode::<Tick>(&long),
+            Err(DecodeError::Trailing { extra: 1 })
+        ));
+        assert!(decode::<Control>(&[9, 0, 0, 0]).is_err());
+        // A string length far beyond the limit is refused, not allocated.
+        let mut huge = 2u32.to_le_bytes().to_vec();
+        huge.extend_from_slice(&u64::MAX.to_le_bytes());
+        assert!(decode::<Control>(&huge).is_err());
+    }
+}

@@ -1,0 +1,68 @@
+//! Wire types, topic names and the one codec of the platoon simulator.
+//!
+//! Everything that crosses the Zenoh bus or lands in a recording is one of the
+//! types here, encoded by [`codec`]: bincode 2 with fixed-width little-endian
+//! integers, so a client in another language decodes a [`VehicleState`] with a
+//! plain struct layout (`struct.unpack('<IQdddd', payload)` in Python).
+//!
+//! ```
+//! use platoon_messages::{codec, VehicleState};
+//! let state = VehicleState { id: 3, step: 10, t: 1.0, x: 12.5, v: 4.0, a: 0.5 };
+//! let bytes = codec::encode(&state);
+//! assert_eq!(bytes.len(), VehicleState::ENCODED_LEN);
+//! assert_eq!(codec::decode::<VehicleState>(&bytes).unwrap(), state);
+//! ```
+
+pub mod codec;
+pub mod topics;
+
+use serde::{Deserialize, Serialize};
+
+/// The state of one vehicle at one step, as published on
+/// `platoon/<run>/vehicle/<id>/state`.
+///
+/// `a` is the acceleration realised over the interval that ended at this step
+/// (MODEL.md section 3). Layout on the wire: `u32 id, u64 step, f64 t, f64 x,
+/// f64 v, f64 a`, little-endian, 44 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct VehicleState {
+    pub id: u32,
+    pub step: u64,
+    /// Simulation time of the step, `step * dt`.
+    pub t: f64,
+    /// Unwrapped arc position along the ring (m).
+    pub x: f64,
+    /// Speed (m/s).
+    pub v: f64,
+    /// Realised acceleration (m/s²).
+    pub a: f64,
+}
+
+impl VehicleState {
+    /// Bytes of an encoded state.
+    pub const ENCODED_LEN: usize = 44;
+}
+
+/// A clock tick on `platoon/<run>/clock`: vehicles holding the step-`step`
+/// states they read compute and publish their step-`step + 1` state.
+///
+/// Layout: `u64 step, f64 t`, 16 bytes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Tick {
+    pub step: u64,
+    pub t: f64,
+}
+
+/// Run control on `platoon/<run>/control`.
+///
+/// Layout: a `u32` variant index (0 start, 1 stop, 2 error) followed by the
+/// variant's fields; strings as a `u64` length and UTF-8 bytes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Control {
+    /// Every node is present and every link is live; the lockstep begins.
+    Start { steps: u64 },
+    /// The run is over (normally after the last step); nodes exit.
+    Stop,
+    /// The run failed; nodes exit. The text says why.
+    Error { message: String },
+}

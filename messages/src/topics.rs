@@ -1,0 +1,79 @@
+//! Zenoh key expressions of a run. `<run>` is in every key, so two runs on
+//! one Zenoh network never see each other's messages.
+
+/// The prefix every key of a run starts with: `platoon/<run>`.
+pub fn run_prefix(run: &str) -> String {
+    format!("platoon/{run}")
+}
+
+/// Everything of a run, for a recorder: `platoon/<run>/**`.
+pub fn run_all(run: &str) -> String {
+    format!("platoon/{run}/**")
+}
+
+/// Clock ticks: `platoon/<run>/clock`.
+pub fn clock(run: &str) -> String {
+    format!("platoon/{run}/clock")
+}
+
+/// One vehicle's states: `platoon/<run>/vehicle/<id>/state`.
+pub fn vehicle_state(run: &str, id: u32) -> String {
+    format!("platoon/{run}/vehicle/{id}/state")
+}
+
+/// All vehicles' states: `platoon/<run>/vehicle/*/state`.
+pub fn all_vehicle_states(run: &str) -> String {
+    format!("platoon/{run}/vehicle/*/state")
+}
+
+/// The roster, for late joiners and tools: `platoon/<run>/roster`.
+pub fn roster(run: &str) -> String {
+    format!("platoon/{run}/roster")
+}
+
+/// Run control: `platoon/<run>/control`.
+pub fn control(run: &str) -> String {
+    format!("platoon/{run}/control")
+}
+
+/// Liveliness token of a node: `platoon/<run>/alive/<node>`.
+pub fn alive(run: &str, node: &str) -> String {
+    format!("platoon/{run}/alive/{node}")
+}
+
+/// The vehicle id in a state key, if `key` is one of `run`'s state keys.
+pub fn vehicle_of_state_key(run: &str, key: &str) -> Option<u32> {
+    let rest = key.strip_prefix("platoon/")?.strip_prefix(run)?;
+    let id = rest.strip_prefix("/vehicle/")?.strip_suffix("/state")?;
+    id.parse().ok()
+}
+
+/// True when `run` can be used inside a key expression (no wildcards,
+/// separators or empty chunks).
+pub fn is_valid_run_id(run: &str) -> bool {
+    !run.is_empty()
+        && run
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_carry_the_run_id() {
+        assert_eq!(vehicle_state("r1", 42), "platoon/r1/vehicle/42/state");
+        assert_eq!(clock("r1"), "platoon/r1/clock");
+        assert_eq!(roster("r1"), "platoon/r1/roster");
+        assert_eq!(control("r1"), "platoon/r1/control");
+        assert_eq!(run_all("r1"), "platoon/r1/**");
+        assert_eq!(vehicle_of_state_key("r1", "platoon/r1/vehicle/42/state"), Some(42));
+        assert_eq!(vehicle_of_state_key("r2", "platoon/r1/vehicle/42/state"), None);
+        assert_eq!(vehicle_of_state_key("r1", "platoon/r1/vehicle/x/state"), None);
+        assert!(is_valid_run_id("ring-20261212.1"));
+        assert!(!is_valid_run_id("a/b"));
+        assert!(!is_valid_run_id("*"));
+        assert!(!is_valid_run_id(""));
+    }
+}

@@ -1,0 +1,223 @@
+//! The inline engine: every vehicle's law stepped in one loop over arrays,
+//! no bus. The Zenoh vehicle nodes step the same [`next_state`].
+
+use serde::{Deserialize, Serialize};
+
+use crate::laws::{CarFollowing, Law};
+use crate::metrics::{Figures, Metrics, Totals};
+use crate::ring::Ring;
+use crate::roster::{Inputs, RoleCounts, Roster};
+use crate::scenario::Scenario;
+use crate::update::advance;
+use crate::Kinematics;
+
+/// One vehicle's step: its command from the step-k states (`state(id)`),
+/// then the update scheme. Inline and distributed modes share it.
+#[inline]
+pub fn next_state(
+    law: &Law,
+    inputs: &Inputs,
+    id: u32,
+    ring: &Ring,
+    dt: f64,
+    state: impl Fn(u32) -> Kinematics,
+) -> Kinematics {
+    let situation = inputs.situation(id, ring, &state);
+    advance(state(id), law.acceleration(&situation), dt)
+}
+
+/// The laws of a roster, one per vehicle.
+pub fn laws(roster: &Roster) -> Vec<Law> {
+    roster.vehicles.iter().map(|v| Law::new(v.law, v.role)).collect()
+}
+
+/// A run in progress: the states of the current step.
+#[derive(Debug, Clone)]
+pub struct Engine {
+    ring: Ring,
+    dt: f64,
+    laws: Vec<Law>,
+    inputs: Vec<Inputs>,
+    states: Vec<Kinematics>,
+    next: Vec<Kinematics>,
+    step: u64,
+}
+
+impl Engine {
+    /// The engine at step 0 (MODEL.md section 1 initial states).
+    pub fn new(scenario: &Scenario, roster: &Roster) -> Engine {
+        let ring = roster.ring();
+        let states = ring.initial_states();
+        Engine {
+            ring,
+            dt: scenario.dt,
+            laws: laws(roster),
+            inputs: roster.vehicles.iter().map(|v| v.inputs).collect(),
+            next: states.clone(),
+            states,
+            step: 0,
+        }
+    }
+
+    /// The current step k.
+    pub fn step(&self) -> u64 {
+        self.step
+    }
+
+    /// Every vehicle's state at the current step.
+    pub fn states(&self) -> &[Kinematics] {
+        &self.states
+    }
+
+    /// Advances every vehicle from step k to k + 1, simultaneously.
+    pub fn advance(&mut self) {
+        let states = &self.states;
+        for (i, next) in self.next.iter_mut().enumerate() {
+            *next = next_state(&self.laws[i], &self.inputs[i], i as u32, &self.ring, self.dt, |j| {
+                states[j as usize]
+            });
+        }
+        std::mem::swap(&mut self.states, &mut self.next);
+        self.step += 1;
+    }
+}
+
+/// What a run reports (DESIGN.md, summary contract).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    pub name: String,
+    pub strategy: String,
+    pub topology: String,
+    pub penetration: f64,
+    pub vehicles: u32,
+    pub cavs: u32,
+    pub roles: RoleCounts,
+    pub steps: u64,
+    pub duration: f64,
+    #[serde(flatten)]
+    pub figures: Figures,
+}
+
+impl Summary {
+    /// The summary of a run from its per-vehicle sums.
+    pub fn new(scenario: &Scenario, roster: &Roster, totals: &[Totals]) -> Summary {
+        Summary {
+            name: scenario.name.clone(),
+            strategy: roster.strategy.to_string(),
+            topology: roster.topology.to_string(),
+            penetration: scenario.penetration,
+            vehicles: roster.ring.vehicles,
+            cavs: roster.cavs(),
+            roles: roster.roles(),
+            steps: scenario.steps(),
+            duration: scenario.duration,
+            figures: Totals::combine(totals).figures(),
+        }
+    }
+}
+
+/// Runs a validated scenario to the end.
+pub fn run(scenario: &Scenario) -> Summary {
+    let roster = Roster::build(scenario);
+    run_observed(scenario, &roster, |_, _| {})
+}
+
+/// Runs a scenario with its roster, showing `observe` every step's states
+/// (k = 0..K) before they are used, e.g. to record them.
+pub fn run_observed(
+    scenario: &Scenario,
+    roster: &Roster,
+    mut observe: impl FnMut(u64, &[Kinematics]),
+) -> Summary {
+    let mut engine = Engine::new(scenario, roster);
+    let mut metrics = Metrics::new(roster.ring(), scenario.warmup);
+    let steps = scenario.steps();
+    loop {
+        let k = engine.step();
+        metrics.observe(scenario.time(k), engine.states());
+        observe(k, engine.states());
+        if k == steps {
+            break;
+        }
+        engine.advance();
+    }
+    Summary::new(scenario, roster, metrics.per_vehicle())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::laws::Idm;
+    use crate::update::V_MAX;
+
+    fn scenario(sets: &[&str]) -> Scenario {
+        let mut s = Scenario::default();
+        for set in sets {
+            s.assign(set).unwrap();
+        }
+        s.validate().unwrap();
+        s
+    }
+
+    #[test]
+    fn a_uniform_human_ring_stays_uniform_and_settles_at_the_idm_equilibrium() {
+        // 20 HVs on 1000 m: gap 45 m. The IDM equilibrium speed v solves
+        // (s0 + v T)^2 = gap^2 (1 - (v/v0)^4); every vehicle gets there alike.
+        let s = scenario(&["penetration=0", "density=20", "duration=600", "warmup=300"]);
+        let roster = Roster::build(&s);
+        let mut engine = Engine::new(&s, &roster);
+        for _ in 0..6000 {
+            engine.advance();
+        }
+        let v = engine.states()[0].v;
+        let ring = roster.ring();
+        for i in 0..20 {
+            assert!((engine.states()[i].v - v).abs() < 1e-9);
+            assert!((ring.gap_of(i as u32, engine.states()) - 45.0).abs() < 1e-6);
+        }
+        let idm = Idm::default();
+        let residual = (2.0 + v * 1.5f64).powi(2) - 45.0f64.powi(2) * (1.0 - (v / V_MAX).powi(4));
+        assert!(residual.abs() < 1e-3, "v = {v}, residual {residual}");
+        assert!(v > 20.0 && v < idm.desired_speed);
+        let summary = run(&s);
+        assert_eq!(summary.figures.collisions, 0);
+        assert_eq!(summary.roles, RoleCounts { hv: 20, lv1: 0, lv2: 0, pv: 0 });
+        assert!((summary.figures.mean_speed - v).abs() < 1e-3);
+    }
+
+    #[test]
+    fn first_step_from_rest_follows_the_update_scheme() {
+        // HVs at rest with gap 245: u = 1 - (2/245)^2; v(1) = u dt, x(1) = x + v(1) dt/2.
+        let s = scenario(&["penetration=0", "vehicles=4", "duration=1", "warmup=0"]);
+        let roster = Roster::build(&s);
+        let mut engine = Engine::new(&s, &roster);
+        engine.advance();
+        let u = 1.0 - (2.0f64 / 245.0).powi(2);
+        let first = engine.states()[3];
+        assert_eq!(first.v, u * 0.1);
+        assert_eq!(first.x, 0.5 * first.v * 0.1);
+        assert_eq!(first.a, first.v / 0.1);
+    }
+
+    #[test]
+    fn summary_counts_samples_after_the_warmup_including_the_last_state() {
+        // K = 10 steps, warmup 0.5: states k = 6..=10 sampled (t = 0.5 is not).
+        let s = scenario(&["vehicles=10", "duration=1", "warmup=0.5"]);
+        let roster = Roster::build(&s);
+        let mut per_step = Vec::new();
+        let summary = run_observed(&s, &roster, |k, states| per_step.push((k, states.to_vec())));
+        assert_eq!(per_step.len(), 11);
+        let mut expected = vec![Totals::default(); 10];
+        for (k, states) in &per_step {
+            for (i, t) in expected.iter_mut().enumerate() {
+                t.observe_gap(roster.ring().gap_of(i as u32, states));
+                if *k >= 6 {
+                    t.sample(states[i].v, states[i].a);
+                }
+            }
+        }
+        assert_eq!(summary.figures, Totals::combine(&expected).figures());
+        assert_eq!(Totals::combine(&expected).samples, 50);
+        assert_eq!(summary.roles, RoleCounts { hv: 4, lv1: 1, lv2: 1, pv: 4 });
+    }
+}

@@ -1,0 +1,157 @@
+//! The car-following laws (MODEL.md section 4), one per file behind one trait.
+//!
+//! A law is a pure function from what the vehicle knows at step k (its
+//! [`Situation`]) to its command. Adding a law is adding a file here and one
+//! arm in [`Law`].
+
+mod bs;
+mod cs;
+mod ctg;
+mod idm;
+mod vtg1;
+mod vtg2;
+
+pub use bs::Bs;
+pub use cs::Cs;
+pub use ctg::Ctg;
+pub use idm::Idm;
+pub use vtg1::Vtg1;
+pub use vtg2::Vtg2;
+
+use serde::{Deserialize, Serialize};
+
+use crate::composition::Role;
+
+/// Standstill gap `d0` common to the CAV laws (m).
+pub const STANDSTILL_GAP: f64 = 2.0;
+
+/// Speed and acceleration of another vehicle as the law sees them.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Motion {
+    pub v: f64,
+    pub a: f64,
+}
+
+/// What the platoon leader contributes to a follower's law (LPF topology).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LeaderView {
+    /// The leader's speed and latest realised acceleration.
+    pub motion: Motion,
+    /// `distance_ahead(lead, i)`: from this vehicle's front to the leader's.
+    pub distance: f64,
+    /// Vehicles from the leader back to this one (its first follower has 1).
+    pub places: u32,
+}
+
+/// Everything a vehicle knows at step k when it computes its command.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Situation {
+    /// Own speed `v`.
+    pub v: f64,
+    /// Own gap `D_i` to the predecessor.
+    pub gap: f64,
+    /// The predecessor's speed `vp` and acceleration `ap`.
+    pub predecessor: Motion,
+    /// The platoon leader, where the topology provides it.
+    pub leader: Option<LeaderView>,
+    /// The gap behind `Df`, where the topology provides it (BS only).
+    pub gap_behind: Option<f64>,
+}
+
+/// A car-following law: the command of a vehicle in a situation.
+pub trait CarFollowing {
+    /// The commanded acceleration (m/s², before clamping).
+    fn acceleration(&self, situation: &Situation) -> f64;
+}
+
+/// The name of a law, as it appears in strategies and rosters.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub enum LawKind {
+    IDM,
+    CS,
+    CTG,
+    VTG1,
+    VTG2,
+    BS,
+}
+
+impl LawKind {
+    /// The name used in strategy names (`VTG1` in `VTG1-CS`).
+    pub fn name(self) -> &'static str {
+        match self {
+            LawKind::IDM => "IDM",
+            LawKind::CS => "CS",
+            LawKind::CTG => "CTG",
+            LawKind::VTG1 => "VTG1",
+            LawKind::VTG2 => "VTG2",
+            LawKind::BS => "BS",
+        }
+    }
+
+    /// Whether the law can use the platoon leader's state.
+    pub fn uses_leader(self) -> bool {
+        self == LawKind::CS
+    }
+
+    /// Whether the law can use the gap behind the vehicle.
+    pub fn uses_gap_behind(self) -> bool {
+        self == LawKind::BS
+    }
+}
+
+impl std::fmt::Display for LawKind {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// One law with its parameters: the registry of laws.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Law {
+    Idm(Idm),
+    Cs(Cs),
+    Ctg(Ctg),
+    Vtg1(Vtg1),
+    Vtg2(Vtg2),
+    Bs(Bs),
+}
+
+impl Law {
+    /// The law `kind` with the paper's parameters for a vehicle of `role`
+    /// (CTG's time gap is 1.1 s for leaders and 0.6 s for followers).
+    pub fn new(kind: LawKind, role: Role) -> Law {
+        match kind {
+            LawKind::IDM => Law::Idm(Idm::default()),
+            LawKind::CS => Law::Cs(Cs::default()),
+            LawKind::CTG => Law::Ctg(Ctg::for_role(role)),
+            LawKind::VTG1 => Law::Vtg1(Vtg1::default()),
+            LawKind::VTG2 => Law::Vtg2(Vtg2::default()),
+            LawKind::BS => Law::Bs(Bs::default()),
+        }
+    }
+}
+
+impl CarFollowing for Law {
+    #[inline]
+    fn acceleration(&self, situation: &Situation) -> f64 {
+        match self {
+            Law::Idm(law) => law.acceleration(situation),
+            Law::Cs(law) => law.acceleration(situation),
+            Law::Ctg(law) => law.acceleration(situation),
+            Law::Vtg1(law) => law.acceleration(situation),
+            Law::Vtg2(law) => law.acceleration(situation),
+            Law::Bs(law) => law.acceleration(situation),
+        }
+    }
+}
+
+#[cfg(test)]
+pub(crate) fn follow(v: f64, gap: f64, vp: f64, ap: f64) -> Situation {
+    Situation {
+        v,
+        gap,
+        predecessor: Motion { v: vp, a: ap },
+        leader: None,
+        gap_behind: None,
+    }
+}

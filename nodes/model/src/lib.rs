@@ -1,0 +1,46 @@
+//! The platoon model without a bus: the car-following laws, the composition
+//! of the traffic, the update scheme, the fuel and emission metrics, and the
+//! inline engine that steps them all in one loop.
+//!
+//! Everything here is a pure function of its inputs (MODEL.md is the
+//! specification; equation numbers are the paper's). The Zenoh nodes call the
+//! very same functions, which is why inline and distributed runs agree to the
+//! bit.
+//!
+//! ```
+//! use platoon_model::{engine, scenario::Scenario};
+//! let mut scenario = Scenario::default();
+//! scenario.set("duration", "60").unwrap();
+//! scenario.set("warmup", "30").unwrap();
+//! scenario.validate().unwrap();
+//! let summary = engine::run(&scenario);
+//! assert_eq!(summary.vehicles, 55);
+//! assert_eq!(summary.figures.collisions, 0);
+//! ```
+
+pub mod composition;
+pub mod engine;
+pub mod laws;
+pub mod metrics;
+pub mod random;
+pub mod ring;
+pub mod roster;
+pub mod scenario;
+pub mod stability;
+pub mod strategy;
+pub mod topology;
+pub mod update;
+
+/// Every vehicle's length `L` (m), MODEL.md section 1.
+pub const VEHICLE_LENGTH: f64 = 5.0;
+
+/// Position, speed and realised acceleration of one vehicle at one step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Kinematics {
+    /// Unwrapped arc position (m).
+    pub x: f64,
+    /// Speed (m/s).
+    pub v: f64,
+    /// Acceleration realised over the last interval (m/s²).
+    pub a: f64,
+}

@@ -1,0 +1,325 @@
+//! The roster: for every vehicle its role, law, platoon and the vehicles
+//! whose states it reads. Built once from a scenario; both the inline engine
+//! and the Zenoh nodes work from it.
+
+use serde::{Deserialize, Serialize};
+
+use crate::composition::{self, Role};
+use crate::laws::{LawKind, LeaderView, Motion, Situation};
+use crate::ring::Ring;
+use crate::scenario::Scenario;
+use crate::strategy::Strategy;
+use crate::topology::{Behind, Topology};
+use crate::Kinematics;
+
+/// The gap behind a vehicle is the gap of `back` behind `front`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct GapBehind {
+    pub front: u32,
+    pub back: u32,
+}
+
+/// What a vehicle reads at each step, beyond its own state.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Inputs {
+    /// The vehicle ahead (gap, speed, acceleration).
+    pub predecessor: u32,
+    /// The platoon leader (CS followers, where the topology offers it).
+    pub leader: Option<u32>,
+    /// The gap behind (BS, where the topology offers it).
+    pub gap_behind: Option<GapBehind>,
+}
+
+impl Inputs {
+    /// The ids of the other vehicles whose states these inputs need, sorted,
+    /// without duplicates: what a vehicle node subscribes to.
+    pub fn reads(&self, own: u32) -> Vec<u32> {
+        let mut ids = vec![self.predecessor];
+        ids.extend(self.leader);
+        if let Some(behind) = self.gap_behind {
+            ids.extend([behind.front, behind.back]);
+        }
+        ids.retain(|&id| id != own);
+        ids.sort_unstable();
+        ids.dedup();
+        ids
+    }
+
+    /// The situation of vehicle `own` at one step, from the states of that
+    /// step as `state(id)` gives them. Inline and distributed modes both call
+    /// this, so they compute identical commands.
+    #[inline]
+    pub fn situation(&self, own: u32, ring: &Ring, state: impl Fn(u32) -> Kinematics) -> Situation {
+        let me = state(own);
+        let ahead = state(self.predecessor);
+        let leader = self.leader.map(|lead| {
+            let l = state(lead);
+            LeaderView {
+                motion: Motion { v: l.v, a: l.a },
+                distance: ring.distance_ahead(lead, l.x, own, me.x),
+                places: ring.places_behind(lead, own),
+            }
+        });
+        let gap_behind = self
+            .gap_behind
+            .map(|b| ring.gap(b.front, state(b.front).x, b.back, state(b.back).x));
+        Situation {
+            v: me.v,
+            gap: ring.gap(self.predecessor, ahead.x, own, me.x),
+            predecessor: Motion { v: ahead.v, a: ahead.a },
+            leader,
+            gap_behind,
+        }
+    }
+}
+
+/// One vehicle of the roster.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Vehicle {
+    pub id: u32,
+    pub role: Role,
+    pub law: LawKind,
+    /// Index of its platoon (platoons numbered by their leader's id), for CAVs.
+    pub platoon: Option<u32>,
+    /// Its platoon leader (itself for a leader), for CAVs.
+    pub leader: Option<u32>,
+    pub inputs: Inputs,
+    /// Other vehicles it reads: [`Inputs::reads`].
+    pub reads: Vec<u32>,
+}
+
+/// Count of vehicles per role.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct RoleCounts {
+    #[serde(rename = "HV")]
+    pub hv: u32,
+    #[serde(rename = "LV1")]
+    pub lv1: u32,
+    #[serde(rename = "LV2")]
+    pub lv2: u32,
+    #[serde(rename = "PV")]
+    pub pv: u32,
+}
+
+impl RoleCounts {
+    pub fn add(&mut self, role: Role) {
+        *self.get_mut(role) += 1;
+    }
+
+    pub fn get(&self, role: Role) -> u32 {
+        match role {
+            Role::HV => self.hv,
+            Role::LV1 => self.lv1,
+            Role::LV2 => self.lv2,
+            Role::PV => self.pv,
+        }
+    }
+
+    fn get_mut(&mut self, role: Role) -> &mut u32 {
+        match role {
+            Role::HV => &mut self.hv,
+            Role::LV1 => &mut self.lv1,
+            Role::LV2 => &mut self.lv2,
+            Role::PV => &mut self.pv,
+        }
+    }
+}
+
+/// Every vehicle of a run, in driving order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Roster {
+    pub ring: RingSpec,
+    pub strategy: Strategy,
+    pub topology: Topology,
+    pub vehicles: Vec<Vehicle>,
+}
+
+/// The ring as the roster carries it (serialisable [`Ring`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RingSpec {
+    pub length: f64,
+    pub vehicles: u32,
+}
+
+impl Roster {
+    /// The roster of a scenario: composition (MODEL.md 2), laws (5), and
+    /// what each vehicle reads under the scenario's topology.
+    pub fn build(scenario: &Scenario) -> Roster {
+        let n = scenario.vehicle_count();
+        let types = if scenario.platoon_intensity >= 1.0 {
+            composition::block_types(n, scenario.penetration)
+        } else {
+            composition::markov_types(n, scenario.penetration, scenario.platoon_intensity, scenario.seed)
+        };
+        let placements = composition::place(&types, scenario.platoon_size);
+        Roster::from_placements(
+            &placements,
+            scenario.ring_length,
+            scenario.strategy,
+            scenario.topology,
+        )
+    }
+
+    /// The roster of given placements (for hand-made traffic in tests).
+    pub fn from_placements(
+        placements: &[composition::Placement],
+        ring_length: f64,
+        strategy: Strategy,
+        topology: Topology,
+    ) -> Roster {
+        let n = placements.len() as u32;
+        let ring = Ring { length: ring_length, vehicles: n };
+        let mut leaders: Vec<u32> = placements.iter().filter_map(|p| p.leader).collect();
+        leaders.sort_unstable();
+        leaders.dedup();
+        let vehicles = placements
+            .iter()
+            .enumerate()
+            .map(|(i, place)| {
+                let id = i as u32;
+                let law = match place.role {
+                    Role::HV => LawKind::IDM,
+                    Role::LV1 | Role::LV2 => strategy.leader,
+                    Role::PV => strategy.follower,
+                };
+                let mut inputs = Inputs {
+                    predecessor: ring.predecessor(id),
+                    leader: None,
+                    gap_behind: None,
+                };
+                if place.role.is_cav() {
+                    if law.uses_leader() && topology.offers_leader() {
+                        inputs.leader = place.leader;
+                    }
+                    if law.uses_gap_behind() {
+                        let extended = place.role.is_leader() && strategy.follower == LawKind::CS;
+                        inputs.gap_behind = topology.gap_behind(extended).map(|behind| {
+                            let front = match behind {
+                                Behind::Own => id,
+                                Behind::PlatoonTail => place.tail.unwrap_or(id),
+                            };
+                            GapBehind { front, back: ring.follower(front) }
+                        });
+                    }
+                }
+                Vehicle {
+                    id,
+                    role: place.role,
+                    law,
+                    platoon: place
+                        .leader
+                        .map(|l| leaders.binary_search(&l).expect("leader listed") as u32),
+                    leader: place.leader,
+                    reads: inputs.reads(id),
+                    inputs,
+                }
+            })
+            .collect();
+        Roster {
+            ring: RingSpec { length: ring_length, vehicles: n },
+            strategy,
+            topology,
+            vehicles,
+        }
+    }
+
+    pub fn ring(&self) -> Ring {
+        Ring {
+            length: self.ring.length,
+            vehicles: self.ring.vehicles,
+        }
+    }
+
+    pub fn roles(&self) -> RoleCounts {
+        let mut counts = RoleCounts::default();
+        for vehicle in &self.vehicles {
+            counts.add(vehicle.role);
+        }
+        counts
+    }
+
+    pub fn cavs(&self) -> u32 {
+        self.vehicles.iter().filter(|v| v.role.is_cav()).count() as u32
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::composition::{place, VehicleType::Cav as A, VehicleType::Hv as H};
+
+    fn roster(types: &[crate::composition::VehicleType], size: u32, strategy: &str, topology: Topology) -> Roster {
+        Roster::from_placements(&place(types, size), 1000.0, Strategy::parse(strategy).unwrap(), topology)
+    }
+
+    #[test]
+    fn paper_topology_lpf_for_cs_followers_across_the_seam() {
+        // CAVs 4, 5, 0, 1 (one platoon led by 4) under VTG1-CS.
+        let r = roster(&[A, A, H, H, A, A], 4, "VTG1-CS", Topology::Paper);
+        assert_eq!(r.vehicles[4].law, LawKind::VTG1);
+        assert_eq!(r.vehicles[4].reads, vec![3]);
+        assert_eq!(r.vehicles[5].law, LawKind::CS);
+        assert_eq!(r.vehicles[5].reads, vec![4]);
+        // Vehicle 1 reads its predecessor 0 and its leader 4.
+        assert_eq!(r.vehicles[1].inputs.leader, Some(4));
+        assert_eq!(r.vehicles[1].reads, vec![0, 4]);
+        assert_eq!(r.vehicles[2].law, LawKind::IDM);
+        assert_eq!(r.vehicles[2].reads, vec![1]);
+        assert_eq!(r.vehicles[0].platoon, Some(0));
+        assert_eq!(r.roles(), RoleCounts { hv: 2, lv1: 1, lv2: 0, pv: 3 });
+    }
+
+    #[test]
+    fn bs_reads_its_follower_or_the_gap_behind_its_tail() {
+        // H H A A A A A, S = 3: platoons {2, 3, 4} and {5, 6}.
+        let types = [H, H, A, A, A, A, A];
+        let bb = roster(&types, 3, "BS-BS", Topology::Paper);
+        assert_eq!(bb.vehicles[3].inputs.gap_behind, Some(GapBehind { front: 3, back: 4 }));
+        assert_eq!(bb.vehicles[3].reads, vec![2, 4]);
+        // The last vehicle's follower is vehicle 0 across the seam.
+        assert_eq!(bb.vehicles[6].inputs.gap_behind, Some(GapBehind { front: 6, back: 0 }));
+        let bc = roster(&types, 3, "BS-CS", Topology::Paper);
+        // Leader 2: the gap of 5 behind tail 4 (the "extended vehicle").
+        assert_eq!(bc.vehicles[2].inputs.gap_behind, Some(GapBehind { front: 4, back: 5 }));
+        assert_eq!(bc.vehicles[2].reads, vec![1, 4, 5]);
+        // Leader 5 (an LV2): the gap of HV 0 behind tail 6.
+        assert_eq!(bc.vehicles[5].role, Role::LV2);
+        assert_eq!(bc.vehicles[5].inputs.gap_behind, Some(GapBehind { front: 6, back: 0 }));
+        assert_eq!(bc.vehicles[3].inputs.leader, Some(2));
+        assert_eq!(bc.vehicles[6].platoon, Some(1));
+    }
+
+    #[test]
+    fn other_topologies_offer_less_or_more() {
+        let types = [H, H, A, A, A, A, A];
+        let pf = roster(&types, 3, "BS-CS", Topology::Pf);
+        assert!(pf.vehicles.iter().all(|v| v.reads == vec![(v.id + 6) % 7]));
+        let bd = roster(&types, 3, "BS-CS", Topology::Bd);
+        assert_eq!(bd.vehicles[2].inputs.gap_behind, Some(GapBehind { front: 2, back: 3 }));
+        assert_eq!(bd.vehicles[4].inputs.leader, None);
+        let bdl = roster(&types, 3, "CTG-CS", Topology::Bdl);
+        assert_eq!(bdl.vehicles[4].reads, vec![2, 3]);
+        // CTG uses neither leader nor follower, whatever is on offer.
+        assert_eq!(bdl.vehicles[2].reads, vec![1]);
+    }
+
+    #[test]
+    fn situation_reads_leader_distance_and_places() {
+        // Vehicle 1 follows 0, leader 4: the leader is 3 places ahead.
+        let r = roster(&[A, A, H, H, A, A], 4, "VTG1-CS", Topology::Paper);
+        let ring = r.ring();
+        let states: Vec<Kinematics> = (0..6)
+            .map(|i| Kinematics { x: 100.0 - 10.0 * i as f64, v: i as f64, a: 0.1 * i as f64 })
+            .collect();
+        let s = r.vehicles[1].inputs.situation(1, &ring, |j| states[j as usize]);
+        assert_eq!(s.v, 1.0);
+        assert_eq!(s.gap, 10.0 - 5.0);
+        assert_eq!(s.predecessor, Motion { v: 0.0, a: 0.0 });
+        let leader = s.leader.unwrap();
+        // x_4 - x_1 + 1000 = 60 - 90 + 1000 = 970.
+        assert_eq!(leader.distance, 970.0);
+        assert_eq!(leader.places, 3);
+        assert_eq!(leader.motion, Motion { v: 4.0, a: 0.4 });
+        assert_eq!(s.gap_behind, None);
+    }
+}
