@@ -1,1 +1,72 @@
-fn main() {}
+//! `platoon`: connected automated vehicle platoons in mixed traffic.
+//!
+//! The binary is thin: it parses the command line, calls the crates, and
+//! maps errors to exit codes (2 for bad input, 1 for a failure while running).
+
+mod commands;
+mod output;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Connected automated vehicle platoons in mixed traffic, on Zenoh.
+#[derive(Parser)]
+#[command(name = "platoon", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a scenario with the inline engine (no bus).
+    Run(commands::run::Args),
+    /// String stability of the laws (paper Table 4, Fig. 6).
+    Stability(commands::stability::Args),
+    /// Simulated composition against Eqs. 1-6 (paper Section 3.5, Table 1).
+    Composition(commands::composition::Args),
+}
+
+/// Input that is wrong (a file, a key, a value): exit code 2.
+#[derive(Debug)]
+pub struct BadInput(pub String);
+
+impl std::fmt::Display for BadInput {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+
+impl std::error::Error for BadInput {}
+
+/// Wraps any error as bad input.
+pub fn bad_input(error: impl std::fmt::Display) -> anyhow::Error {
+    BadInput(error.to_string()).into()
+}
+
+fn main() -> ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_env("PLATOON_LOG")
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Run(args) => commands::run::main(args),
+        Command::Stability(args) => commands::stability::main(args),
+        Command::Composition(args) => commands::composition::main(args),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            let bad = error
+                .chain()
+                .any(|e| e.is::<BadInput>() || e.is::<platoon_model::scenario::ScenarioError>());
+            ExitCode::from(if bad { 2 } else { 1 })
+        }
+    }
+}

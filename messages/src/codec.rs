@@ -3,7 +3,7 @@
 //! Decoding takes untrusted bytes off the bus, so it is bounded in size and
 //! rejects trailing bytes: a payload is either exactly one message or an error.
 
-use bincode::config::{self, Configuration, Fixint, LittleEndian, Limit};
+use bincode::config::{self, Configuration, Fixint, Limit, LittleEndian};
 use serde::{de::DeserializeOwned, Serialize};
 
 /// Largest message the codec decodes (a roster of many thousand vehicles fits).

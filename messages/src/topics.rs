@@ -68,9 +68,18 @@ mod tests {
         assert_eq!(roster("r1"), "platoon/r1/roster");
         assert_eq!(control("r1"), "platoon/r1/control");
         assert_eq!(run_all("r1"), "platoon/r1/**");
-        assert_eq!(vehicle_of_state_key("r1", "platoon/r1/vehicle/42/state"), Some(42));
-        assert_eq!(vehicle_of_state_key("r2", "platoon/r1/vehicle/42/state"), None);
-        assert_eq!(vehicle_of_state_key("r1", "platoon/r1/vehicle/x/state"), None);
+        assert_eq!(
+            vehicle_of_state_key("r1", "platoon/r1/vehicle/42/state"),
+            Some(42)
+        );
+        assert_eq!(
+            vehicle_of_state_key("r2", "platoon/r1/vehicle/42/state"),
+            None
+        );
+        assert_eq!(
+            vehicle_of_state_key("r1", "platoon/r1/vehicle/x/state"),
+            None
+        );
         assert!(is_valid_run_id("ring-20261212.1"));
         assert!(!is_valid_run_id("a/b"));
         assert!(!is_valid_run_id("*"));

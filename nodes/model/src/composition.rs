@@ -57,7 +57,13 @@ impl std::fmt::Display for Role {
 pub fn block_types(n: u32, penetration: f64) -> Vec<VehicleType> {
     let cavs = (penetration * n as f64).round() as u32;
     (0..n)
-        .map(|i| if i >= n - cavs { VehicleType::Cav } else { VehicleType::Hv })
+        .map(|i| {
+            if i >= n - cavs {
+                VehicleType::Cav
+            } else {
+                VehicleType::Hv
+            }
+        })
         .collect()
 }
 
@@ -249,13 +255,21 @@ pub fn r_squared(simulated: &[f64], theory: &[f64]) -> Option<f64> {
     if total <= 1e-15 {
         return None;
     }
-    let residual: f64 = simulated.iter().zip(theory).map(|(s, t)| (s - t).powi(2)).sum();
+    let residual: f64 = simulated
+        .iter()
+        .zip(theory)
+        .map(|(s, t)| (s - t).powi(2))
+        .sum();
     Some(1.0 - residual / total)
 }
 
 /// Root-mean-square error of `simulated` against `theory`.
 pub fn rmse(simulated: &[f64], theory: &[f64]) -> f64 {
-    let sum: f64 = simulated.iter().zip(theory).map(|(s, t)| (s - t).powi(2)).sum();
+    let sum: f64 = simulated
+        .iter()
+        .zip(theory)
+        .map(|(s, t)| (s - t).powi(2))
+        .sum();
     (sum / theory.len() as f64).sqrt()
 }
 
@@ -281,7 +295,10 @@ mod tests {
         // N = 10, 7 CAVs (3..9), S = 3: 3 LV1, 4 5 PV, 6 LV2, 7 8 PV, 9 LV2.
         let placements = place(&block_types(10, 0.7), 3);
         use Role::*;
-        assert_eq!(roles(&placements), vec![HV, HV, HV, LV1, PV, PV, LV2, PV, PV, LV2]);
+        assert_eq!(
+            roles(&placements),
+            vec![HV, HV, HV, LV1, PV, PV, LV2, PV, PV, LV2]
+        );
         assert_eq!(placements[5].leader, Some(3));
         assert_eq!(placements[5].tail, Some(5));
         assert_eq!(placements[8].leader, Some(6));
@@ -353,7 +370,10 @@ mod tests {
         let types = markov_types(200_000, 0.4, 0.5, 7);
         let simulated = Shares::of(&place(&types, 4));
         let expected = theory(0.4, 4, 0.5);
-        assert!((simulated.lv1 - expected.lv1).abs() < 0.005, "{simulated:?} {expected:?}");
+        assert!(
+            (simulated.lv1 - expected.lv1).abs() < 0.005,
+            "{simulated:?} {expected:?}"
+        );
         assert!((simulated.lv2 - expected.lv2).abs() < 0.005);
         assert!((simulated.pv - expected.pv).abs() < 0.005);
         // The same seed draws the same traffic.

@@ -28,7 +28,11 @@ pub fn next_state(
 
 /// The laws of a roster, one per vehicle.
 pub fn laws(roster: &Roster) -> Vec<Law> {
-    roster.vehicles.iter().map(|v| Law::new(v.law, v.role)).collect()
+    roster
+        .vehicles
+        .iter()
+        .map(|v| Law::new(v.law, v.role))
+        .collect()
 }
 
 /// A run in progress: the states of the current step.
@@ -73,9 +77,14 @@ impl Engine {
     pub fn advance(&mut self) {
         let states = &self.states;
         for (i, next) in self.next.iter_mut().enumerate() {
-            *next = next_state(&self.laws[i], &self.inputs[i], i as u32, &self.ring, self.dt, |j| {
-                states[j as usize]
-            });
+            *next = next_state(
+                &self.laws[i],
+                &self.inputs[i],
+                i as u32,
+                &self.ring,
+                self.dt,
+                |j| states[j as usize],
+            );
         }
         std::mem::swap(&mut self.states, &mut self.next);
         self.step += 1;
@@ -181,7 +190,15 @@ mod tests {
         assert!(v > 20.0 && v < idm.desired_speed);
         let summary = run(&s);
         assert_eq!(summary.figures.collisions, 0);
-        assert_eq!(summary.roles, RoleCounts { hv: 20, lv1: 0, lv2: 0, pv: 0 });
+        assert_eq!(
+            summary.roles,
+            RoleCounts {
+                hv: 20,
+                lv1: 0,
+                lv2: 0,
+                pv: 0
+            }
+        );
         assert!((summary.figures.mean_speed - v).abs() < 1e-3);
     }
 
@@ -218,6 +235,14 @@ mod tests {
         }
         assert_eq!(summary.figures, Totals::combine(&expected).figures());
         assert_eq!(Totals::combine(&expected).samples, 50);
-        assert_eq!(summary.roles, RoleCounts { hv: 4, lv1: 1, lv2: 1, pv: 4 });
+        assert_eq!(
+            summary.roles,
+            RoleCounts {
+                hv: 4,
+                lv1: 1,
+                lv2: 1,
+                pv: 4
+            }
+        );
     }
 }

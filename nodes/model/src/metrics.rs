@@ -39,9 +39,13 @@ pub enum Pollutant {
 fn coefficients(pollutant: Pollutant, a: f64) -> [f64; 6] {
     match pollutant {
         Pollutant::Co2 => [5.53e-01, 1.61e-01, -2.89e-03, 2.66e-01, 5.11e-01, 1.83e-01],
-        Pollutant::Nox if a >= -0.5 => [6.19e-04, 8.00e-05, -4.03e-06, -4.13e-04, 3.80e-04, 1.77e-04],
+        Pollutant::Nox if a >= -0.5 => {
+            [6.19e-04, 8.00e-05, -4.03e-06, -4.13e-04, 3.80e-04, 1.77e-04]
+        }
         Pollutant::Nox => [2.17e-04, 0.0, 0.0, 0.0, 0.0, 0.0],
-        Pollutant::Voc if a >= -0.5 => [4.47e-03, 7.32e-07, -2.87e-08, -3.41e-06, 4.94e-06, 1.66e-06],
+        Pollutant::Voc if a >= -0.5 => {
+            [4.47e-03, 7.32e-07, -2.87e-08, -3.41e-06, 4.94e-06, 1.66e-06]
+        }
         Pollutant::Voc => [2.63e-03, 0.0, 0.0, 0.0, 0.0, 0.0],
         Pollutant::Pm => [0.0, 1.57e-05, -9.21e-07, 0.0, 3.75e-05, 1.89e-05],
     }
@@ -270,7 +274,10 @@ mod tests {
         let mut standing = Totals::default();
         standing.sample(0.0, 0.0);
         let f = standing.figures();
-        assert_eq!((f.mean_speed, f.fuel_g_per_km, f.pm_g_per_km), (0.0, None, None));
+        assert_eq!(
+            (f.mean_speed, f.fuel_g_per_km, f.pm_g_per_km),
+            (0.0, None, None)
+        );
     }
 
     #[test]
@@ -285,9 +292,23 @@ mod tests {
 
     #[test]
     fn only_states_after_the_warmup_are_sampled() {
-        let ring = Ring { length: 100.0, vehicles: 2 };
+        let ring = Ring {
+            length: 100.0,
+            vehicles: 2,
+        };
         let mut m = Metrics::new(ring, 1.0);
-        let states = [Kinematics { x: 50.0, v: 3.0, a: 0.0 }, Kinematics { x: 0.0, v: 5.0, a: 0.0 }];
+        let states = [
+            Kinematics {
+                x: 50.0,
+                v: 3.0,
+                a: 0.0,
+            },
+            Kinematics {
+                x: 0.0,
+                v: 5.0,
+                a: 0.0,
+            },
+        ];
         m.observe(1.0, &states); // t = warmup: not sampled
         m.observe(1.1, &states);
         let total = m.total();

@@ -77,7 +77,10 @@ mod tests {
 
     #[test]
     fn neighbours_wrap_at_the_seam() {
-        let ring = Ring { length: 1000.0, vehicles: 4 };
+        let ring = Ring {
+            length: 1000.0,
+            vehicles: 4,
+        };
         assert_eq!(ring.predecessor(0), 3);
         assert_eq!(ring.predecessor(2), 1);
         assert_eq!(ring.follower(3), 0);
@@ -90,7 +93,10 @@ mod tests {
     #[test]
     fn initial_ring_is_uniform_and_gaps_straddle_the_seam() {
         // N = 4 on 1000 m: x = 750, 500, 250, 0; every gap 250 - 5 = 245.
-        let ring = Ring { length: 1000.0, vehicles: 4 };
+        let ring = Ring {
+            length: 1000.0,
+            vehicles: 4,
+        };
         let states = ring.initial_states();
         let xs: Vec<f64> = states.iter().map(|s| s.x).collect();
         assert_eq!(xs, vec![750.0, 500.0, 250.0, 0.0]);

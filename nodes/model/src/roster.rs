@@ -66,7 +66,10 @@ impl Inputs {
         Situation {
             v: me.v,
             gap: ring.gap(self.predecessor, ahead.x, own, me.x),
-            predecessor: Motion { v: ahead.v, a: ahead.a },
+            predecessor: Motion {
+                v: ahead.v,
+                a: ahead.a,
+            },
             leader,
             gap_behind,
         }
@@ -149,7 +152,12 @@ impl Roster {
         let types = if scenario.platoon_intensity >= 1.0 {
             composition::block_types(n, scenario.penetration)
         } else {
-            composition::markov_types(n, scenario.penetration, scenario.platoon_intensity, scenario.seed)
+            composition::markov_types(
+                n,
+                scenario.penetration,
+                scenario.platoon_intensity,
+                scenario.seed,
+            )
         };
         let placements = composition::place(&types, scenario.platoon_size);
         Roster::from_placements(
@@ -168,7 +176,10 @@ impl Roster {
         topology: Topology,
     ) -> Roster {
         let n = placements.len() as u32;
-        let ring = Ring { length: ring_length, vehicles: n };
+        let ring = Ring {
+            length: ring_length,
+            vehicles: n,
+        };
         let mut leaders: Vec<u32> = placements.iter().filter_map(|p| p.leader).collect();
         leaders.sort_unstable();
         leaders.dedup();
@@ -198,7 +209,10 @@ impl Roster {
                                 Behind::Own => id,
                                 Behind::PlatoonTail => place.tail.unwrap_or(id),
                             };
-                            GapBehind { front, back: ring.follower(front) }
+                            GapBehind {
+                                front,
+                                back: ring.follower(front),
+                            }
                         });
                     }
                 }
@@ -216,7 +230,10 @@ impl Roster {
             })
             .collect();
         Roster {
-            ring: RingSpec { length: ring_length, vehicles: n },
+            ring: RingSpec {
+                length: ring_length,
+                vehicles: n,
+            },
             strategy,
             topology,
             vehicles,
@@ -248,8 +265,18 @@ mod tests {
     use super::*;
     use crate::composition::{place, VehicleType::Cav as A, VehicleType::Hv as H};
 
-    fn roster(types: &[crate::composition::VehicleType], size: u32, strategy: &str, topology: Topology) -> Roster {
-        Roster::from_placements(&place(types, size), 1000.0, Strategy::parse(strategy).unwrap(), topology)
+    fn roster(
+        types: &[crate::composition::VehicleType],
+        size: u32,
+        strategy: &str,
+        topology: Topology,
+    ) -> Roster {
+        Roster::from_placements(
+            &place(types, size),
+            1000.0,
+            Strategy::parse(strategy).unwrap(),
+            topology,
+        )
     }
 
     #[test]
@@ -266,7 +293,15 @@ mod tests {
         assert_eq!(r.vehicles[2].law, LawKind::IDM);
         assert_eq!(r.vehicles[2].reads, vec![1]);
         assert_eq!(r.vehicles[0].platoon, Some(0));
-        assert_eq!(r.roles(), RoleCounts { hv: 2, lv1: 1, lv2: 0, pv: 3 });
+        assert_eq!(
+            r.roles(),
+            RoleCounts {
+                hv: 2,
+                lv1: 1,
+                lv2: 0,
+                pv: 3
+            }
+        );
     }
 
     #[test]
@@ -274,17 +309,29 @@ mod tests {
         // H H A A A A A, S = 3: platoons {2, 3, 4} and {5, 6}.
         let types = [H, H, A, A, A, A, A];
         let bb = roster(&types, 3, "BS-BS", Topology::Paper);
-        assert_eq!(bb.vehicles[3].inputs.gap_behind, Some(GapBehind { front: 3, back: 4 }));
+        assert_eq!(
+            bb.vehicles[3].inputs.gap_behind,
+            Some(GapBehind { front: 3, back: 4 })
+        );
         assert_eq!(bb.vehicles[3].reads, vec![2, 4]);
         // The last vehicle's follower is vehicle 0 across the seam.
-        assert_eq!(bb.vehicles[6].inputs.gap_behind, Some(GapBehind { front: 6, back: 0 }));
+        assert_eq!(
+            bb.vehicles[6].inputs.gap_behind,
+            Some(GapBehind { front: 6, back: 0 })
+        );
         let bc = roster(&types, 3, "BS-CS", Topology::Paper);
         // Leader 2: the gap of 5 behind tail 4 (the "extended vehicle").
-        assert_eq!(bc.vehicles[2].inputs.gap_behind, Some(GapBehind { front: 4, back: 5 }));
+        assert_eq!(
+            bc.vehicles[2].inputs.gap_behind,
+            Some(GapBehind { front: 4, back: 5 })
+        );
         assert_eq!(bc.vehicles[2].reads, vec![1, 4, 5]);
         // Leader 5 (an LV2): the gap of HV 0 behind tail 6.
         assert_eq!(bc.vehicles[5].role, Role::LV2);
-        assert_eq!(bc.vehicles[5].inputs.gap_behind, Some(GapBehind { front: 6, back: 0 }));
+        assert_eq!(
+            bc.vehicles[5].inputs.gap_behind,
+            Some(GapBehind { front: 6, back: 0 })
+        );
         assert_eq!(bc.vehicles[3].inputs.leader, Some(2));
         assert_eq!(bc.vehicles[6].platoon, Some(1));
     }
@@ -295,7 +342,10 @@ mod tests {
         let pf = roster(&types, 3, "BS-CS", Topology::Pf);
         assert!(pf.vehicles.iter().all(|v| v.reads == vec![(v.id + 6) % 7]));
         let bd = roster(&types, 3, "BS-CS", Topology::Bd);
-        assert_eq!(bd.vehicles[2].inputs.gap_behind, Some(GapBehind { front: 2, back: 3 }));
+        assert_eq!(
+            bd.vehicles[2].inputs.gap_behind,
+            Some(GapBehind { front: 2, back: 3 })
+        );
         assert_eq!(bd.vehicles[4].inputs.leader, None);
         let bdl = roster(&types, 3, "CTG-CS", Topology::Bdl);
         assert_eq!(bdl.vehicles[4].reads, vec![2, 3]);
@@ -309,9 +359,15 @@ mod tests {
         let r = roster(&[A, A, H, H, A, A], 4, "VTG1-CS", Topology::Paper);
         let ring = r.ring();
         let states: Vec<Kinematics> = (0..6)
-            .map(|i| Kinematics { x: 100.0 - 10.0 * i as f64, v: i as f64, a: 0.1 * i as f64 })
+            .map(|i| Kinematics {
+                x: 100.0 - 10.0 * i as f64,
+                v: i as f64,
+                a: 0.1 * i as f64,
+            })
             .collect();
-        let s = r.vehicles[1].inputs.situation(1, &ring, |j| states[j as usize]);
+        let s = r.vehicles[1]
+            .inputs
+            .situation(1, &ring, |j| states[j as usize]);
         assert_eq!(s.v, 1.0);
         assert_eq!(s.gap, 10.0 - 5.0);
         assert_eq!(s.predecessor, Motion { v: 0.0, a: 0.0 });

@@ -87,9 +87,9 @@ impl Default for Scenario {
 impl Scenario {
     /// The scenario of a launch file (defaults for what it leaves out).
     pub fn from_launch_file(text: &str) -> Result<Scenario, ScenarioError> {
-        let table: toml::Table = text.parse().map_err(|e: toml::de::Error| {
-            ScenarioError::Toml(e.message().to_string())
-        })?;
+        let table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ScenarioError::Toml(e.message().to_string()))?;
         let mut scenario = Scenario::default();
         for (name, value) in &table {
             let entries = match (name.as_str(), value.as_table()) {
@@ -176,8 +176,18 @@ impl Scenario {
             }
         };
         let finite_positive = |x: f64| x.is_finite() && x > 0.0;
-        check(finite_positive(self.ring_length), "ring_length", self.ring_length, "a length > 0 (m)")?;
-        check(finite_positive(self.density), "density", self.density, "a density > 0 (veh/km)")?;
+        check(
+            finite_positive(self.ring_length),
+            "ring_length",
+            self.ring_length,
+            "a length > 0 (m)",
+        )?;
+        check(
+            finite_positive(self.density),
+            "density",
+            self.density,
+            "a density > 0 (veh/km)",
+        )?;
         check(
             (0.0..=1.0).contains(&self.penetration),
             "penetration",
@@ -190,9 +200,19 @@ impl Scenario {
             self.platoon_intensity,
             "an intensity in [0, 1]",
         )?;
-        check(self.platoon_size >= 1, "platoon_size", self.platoon_size as f64, "a size >= 1")?;
+        check(
+            self.platoon_size >= 1,
+            "platoon_size",
+            self.platoon_size as f64,
+            "a size >= 1",
+        )?;
         check(finite_positive(self.dt), "dt", self.dt, "a step > 0 (s)")?;
-        check(finite_positive(self.duration), "duration", self.duration, "a duration > 0 (s)")?;
+        check(
+            finite_positive(self.duration),
+            "duration",
+            self.duration,
+            "a duration > 0 (s)",
+        )?;
         let steps = (self.duration / self.dt).round();
         check(
             (steps * self.dt - self.duration).abs() <= 1e-9 && steps >= 1.0,
@@ -207,8 +227,16 @@ impl Scenario {
             &format!("a time in [0, duration = {}) (s)", self.duration),
         )?;
         let n = self.vehicle_count();
-        let key = if self.vehicles.is_some() { "vehicles" } else { "density" };
-        let value = if self.vehicles.is_some() { n as f64 } else { self.density };
+        let key = if self.vehicles.is_some() {
+            "vehicles"
+        } else {
+            "density"
+        };
+        let value = if self.vehicles.is_some() {
+            n as f64
+        } else {
+            self.density
+        };
         check(n >= 2, key, value, "at least 2 vehicles on the ring")?;
         check(
             n as f64 * VEHICLE_LENGTH <= self.ring_length,
@@ -225,8 +253,11 @@ impl Scenario {
 
     /// N: `vehicles`, or `round(density * ring_length / 1000)`.
     pub fn vehicle_count(&self) -> u32 {
-        self.vehicles
-            .unwrap_or_else(|| (self.density * self.ring_length / 1000.0).round().min(u32::MAX as f64) as u32)
+        self.vehicles.unwrap_or_else(|| {
+            (self.density * self.ring_length / 1000.0)
+                .round()
+                .min(u32::MAX as f64) as u32
+        })
     }
 
     /// K, the number of steps.
@@ -368,8 +399,14 @@ mod tests {
             Scenario::from_launch_file("[scenario\n").unwrap_err(),
             ScenarioError::Toml(_)
         ));
-        assert_eq!(with(&["penetration"]).unwrap_err(), ScenarioError::MalformedSet("penetration".into()));
-        assert_eq!(with(&["=3"]).unwrap_err(), ScenarioError::MalformedSet("=3".into()));
+        assert_eq!(
+            with(&["penetration"]).unwrap_err(),
+            ScenarioError::MalformedSet("penetration".into())
+        );
+        assert_eq!(
+            with(&["=3"]).unwrap_err(),
+            ScenarioError::MalformedSet("=3".into())
+        );
     }
 
     #[test]
@@ -399,8 +436,14 @@ mod tests {
     #[test]
     fn errors_name_the_key_and_what_it_accepts() {
         let message = with(&["penetration=1.5"]).unwrap_err().to_string();
-        assert_eq!(message, "`penetration` = 1.5 is invalid: expected a share in [0, 1]");
+        assert_eq!(
+            message,
+            "`penetration` = 1.5 is invalid: expected a share in [0, 1]"
+        );
         let message = with(&["strategy=XX"]).unwrap_err().to_string();
-        assert!(message.contains("`strategy` = \"XX\"") && message.contains("VTG1-CS"), "{message}");
+        assert!(
+            message.contains("`strategy` = \"XX\"") && message.contains("VTG1-CS"),
+            "{message}"
+        );
     }
 }

@@ -100,7 +100,10 @@ pub fn checked_laws() -> Vec<(&'static str, Law)> {
         ("IDM", Law::new(LawKind::IDM, Role::HV)),
         ("CS", Law::new(LawKind::CS, Role::PV)),
         ("CTG (leader, h = 1.1 s)", Law::new(LawKind::CTG, Role::LV1)),
-        ("CTG (follower, h = 0.6 s)", Law::new(LawKind::CTG, Role::PV)),
+        (
+            "CTG (follower, h = 0.6 s)",
+            Law::new(LawKind::CTG, Role::PV),
+        ),
         ("VTG1", Law::new(LawKind::VTG1, Role::PV)),
         ("VTG2", Law::new(LawKind::VTG2, Role::PV)),
         ("BS", Law::new(LawKind::BS, Role::PV)),
@@ -136,7 +139,11 @@ mod tests {
             let g_v: f64 = -0.1 * 7.0 / (2.0 * 8.83) * (speed / (2.0f64 * 8.83)).exp();
             let by_hand = g_v * g_v - 2.0 * g_v * 0.98 - 2.0 * 0.3 * 0.1;
             let p = partials(&law, speed).unwrap();
-            assert!((p.criterion() - by_hand).abs() < 1e-7, "{} vs {by_hand}", p.criterion());
+            assert!(
+                (p.criterion() - by_hand).abs() < 1e-7,
+                "{} vs {by_hand}",
+                p.criterion()
+            );
         }
         // At rest: g_v = -0.0396376, criterion 0.0192608...: still stable.
         let p = partials(&law, 0.0).unwrap();

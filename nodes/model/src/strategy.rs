@@ -14,8 +14,16 @@ pub struct Strategy {
 
 /// The ten strategies, in the paper's order.
 pub const STRATEGIES: [&str; 10] = [
-    "CTG-CTG", "VTG1-VTG1", "VTG2-VTG2", "BS-BS", "CTG-CS", "VTG1-CTG", "VTG1-CS", "VTG2-CTG",
-    "VTG2-CS", "BS-CS",
+    "CTG-CTG",
+    "VTG1-VTG1",
+    "VTG2-VTG2",
+    "BS-BS",
+    "CTG-CS",
+    "VTG1-CTG",
+    "VTG1-CS",
+    "VTG2-CTG",
+    "VTG2-CS",
+    "BS-CS",
 ];
 
 impl Strategy {
@@ -33,7 +41,9 @@ impl Strategy {
 
     /// All ten strategies.
     pub fn all() -> impl Iterator<Item = Strategy> {
-        STRATEGIES.iter().map(|name| Strategy::parse(name).expect("listed strategies parse"))
+        STRATEGIES
+            .iter()
+            .map(|name| Strategy::parse(name).expect("listed strategies parse"))
     }
 }
 
@@ -57,8 +67,12 @@ impl std::fmt::Display for Strategy {
 impl TryFrom<String> for Strategy {
     type Error = String;
     fn try_from(name: String) -> Result<Self, String> {
-        Strategy::parse(&name)
-            .ok_or_else(|| format!("unknown strategy {name:?}; expected one of {}", STRATEGIES.join(", ")))
+        Strategy::parse(&name).ok_or_else(|| {
+            format!(
+                "unknown strategy {name:?}; expected one of {}",
+                STRATEGIES.join(", ")
+            )
+        })
     }
 }
 

@@ -31,7 +31,15 @@ mod tests {
     #[test]
     fn command_within_limits_is_realised() {
         // a = 0.5: v' = 10 + 0.05 = 10.05, x' = 100 + 0.5*(10 + 10.05)*0.1.
-        let next = advance(Kinematics { x: 100.0, v: 10.0, a: 0.0 }, 0.5, 0.1);
+        let next = advance(
+            Kinematics {
+                x: 100.0,
+                v: 10.0,
+                a: 0.0,
+            },
+            0.5,
+            0.1,
+        );
         assert_eq!(next.v, 10.0 + 0.5 * 0.1);
         assert_eq!(next.x, 100.0 + 0.5 * (10.0 + next.v) * 0.1);
         assert_eq!(next.a, (next.v - 10.0) / 0.1);
@@ -41,26 +49,66 @@ mod tests {
     #[test]
     fn commands_are_clamped_to_the_acceleration_limits() {
         // u = 3 is clamped to 1: v' = 5.1.
-        let next = advance(Kinematics { x: 0.0, v: 5.0, a: 0.0 }, 3.0, 0.1);
+        let next = advance(
+            Kinematics {
+                x: 0.0,
+                v: 5.0,
+                a: 0.0,
+            },
+            3.0,
+            0.1,
+        );
         assert_eq!(next.v, 5.0 + 1.0 * 0.1);
         // u = -9 is clamped to -5: v' = 5 - 0.5 = 4.5, x' = 0.475.
-        let next = advance(Kinematics { x: 0.0, v: 5.0, a: 0.0 }, -9.0, 0.1);
+        let next = advance(
+            Kinematics {
+                x: 0.0,
+                v: 5.0,
+                a: 0.0,
+            },
+            -9.0,
+            0.1,
+        );
         assert_eq!(next.v, 4.5);
         assert_eq!(next.x, 0.5 * (5.0 + 4.5) * 0.1);
         // An infinitely hard brake (IDM with gap 0) is the hardest brake.
-        let next = advance(Kinematics { x: 0.0, v: 5.0, a: 0.0 }, f64::NEG_INFINITY, 0.1);
+        let next = advance(
+            Kinematics {
+                x: 0.0,
+                v: 5.0,
+                a: 0.0,
+            },
+            f64::NEG_INFINITY,
+            0.1,
+        );
         assert_eq!(next.v, 4.5);
     }
 
     #[test]
     fn speed_clamps_change_the_realised_acceleration() {
         // Braking at -5 from 0.2 m/s stops at 0: realised a = -0.2/0.1 = -2.
-        let next = advance(Kinematics { x: 10.0, v: 0.2, a: 0.0 }, -5.0, 0.1);
+        let next = advance(
+            Kinematics {
+                x: 10.0,
+                v: 0.2,
+                a: 0.0,
+            },
+            -5.0,
+            0.1,
+        );
         assert_eq!(next.v, 0.0);
         assert_eq!(next.a, -0.2 / 0.1);
         assert_eq!(next.x, 10.0 + 0.5 * 0.2 * 0.1);
         // Accelerating at the speed limit realises a = 0.
-        let next = advance(Kinematics { x: 0.0, v: V_MAX, a: 1.0 }, 1.0, 0.1);
+        let next = advance(
+            Kinematics {
+                x: 0.0,
+                v: V_MAX,
+                a: 1.0,
+            },
+            1.0,
+            0.1,
+        );
         assert_eq!(next.v, V_MAX);
         assert_eq!(next.a, 0.0);
         assert_eq!(next.x, V_MAX * 0.1);

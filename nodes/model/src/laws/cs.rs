@@ -78,7 +78,11 @@ mod tests {
         // v = 20, gap = 2.5, vp = 20.5, ap = 0.2: 0.2 + 0.25 + 0.02 = 0.47.
         let u = Cs::default().acceleration(&follow(20.0, 2.5, 20.5, 0.2));
         assert!((u - 0.47).abs() < 1e-12, "{u}");
-        let degraded = Cs { q3: 0.0, q4: 0.0, ..Cs::default() };
+        let degraded = Cs {
+            q3: 0.0,
+            q4: 0.0,
+            ..Cs::default()
+        };
         let mut s = follow(20.0, 2.5, 20.5, 0.2);
         s.leader = Some(LeaderView {
             motion: Motion { v: 30.0, a: 1.0 },

@@ -1,0 +1,100 @@
+//! `platoon stability`: Eq. (26) for every law (Table 4) and VTG2 over speed
+//! (Fig. 6), from the implemented laws' numerical derivatives.
+
+use platoon_model::composition::Role;
+use platoon_model::laws::{Law, LawKind};
+use platoon_model::stability::{checked_laws, partials, Partials};
+use serde::Serialize;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Equilibrium speed of the per-law table (m/s).
+    #[arg(long, default_value_t = 20.0)]
+    speed: f64,
+    /// Print JSON instead of tables.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(Serialize)]
+struct Row {
+    law: &'static str,
+    #[serde(flatten)]
+    partials: Partials,
+    criterion: f64,
+    string_stable: bool,
+}
+
+#[derive(Serialize)]
+struct Report {
+    table_4: Vec<Row>,
+    vtg2_over_speed: Vec<Row>,
+}
+
+fn row(law: &'static str, p: Partials) -> Row {
+    Row {
+        law,
+        criterion: p.criterion(),
+        string_stable: p.is_string_stable(),
+        partials: p,
+    }
+}
+
+pub fn main(args: Args) -> anyhow::Result<()> {
+    if !(0.0..=33.3).contains(&args.speed) {
+        return Err(crate::bad_input(format!(
+            "--speed {} is out of range: expected an equilibrium speed in [0, 33.3] m/s",
+            args.speed
+        )));
+    }
+    let table_4 = checked_laws()
+        .into_iter()
+        .filter_map(|(name, law)| partials(&law, args.speed).map(|p| row(name, p)))
+        .collect();
+    let vtg2 = Law::new(LawKind::VTG2, Role::PV);
+    let vtg2_over_speed = (0..=10)
+        .filter_map(|i| partials(&vtg2, 3.33 * i as f64).map(|p| row("VTG2", p)))
+        .collect();
+    let report = Report {
+        table_4,
+        vtg2_over_speed,
+    };
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+        return Ok(());
+    }
+    println!(
+        "Eq. (26) at v_e = {} m/s: g_v^2 - 2 g_v g_dv - 2 (1 - k) g_x >= 0 and 0 <= k <= 1",
+        args.speed
+    );
+    println!(
+        "{:<26} {:>9} {:>9} {:>9} {:>9} {:>6} {:>10}  stable",
+        "law", "gap (m)", "g_v", "g_x", "g_dv", "k", "Eq. 26"
+    );
+    let print = |r: &Row| {
+        let p = &r.partials;
+        println!(
+            "{:<26} {:>9.3} {:>9.5} {:>9.5} {:>9.5} {:>6.3} {:>10.5}  {}",
+            r.law,
+            p.gap,
+            p.g_v,
+            p.g_gap,
+            p.g_dv,
+            p.k,
+            r.criterion,
+            if r.string_stable { "yes" } else { "no" }
+        )
+    };
+    report.table_4.iter().for_each(print);
+    println!("\nVTG2 over the speed range (Fig. 6):");
+    println!("{:>8} {:>10}  stable", "v (m/s)", "Eq. 26");
+    for r in &report.vtg2_over_speed {
+        println!(
+            "{:>8.2} {:>10.5}  {}",
+            r.partials.speed,
+            r.criterion,
+            if r.string_stable { "yes" } else { "no" }
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,57 @@
+//! What the commands print: summaries as a table or JSON, rates, warnings.
+
+use std::time::Duration;
+
+use platoon_model::engine::Summary;
+
+/// Prints a run's summary: a readable table, or one JSON object.
+pub fn summary(summary: &Summary, json: bool) -> anyhow::Result<()> {
+    let f = &summary.figures;
+    if f.fuel_g_per_km.is_none() {
+        eprintln!(
+            "warning: mean speed {} m/s is below 1e-6 m/s: per-km fuel and emissions are undefined (null)",
+            f.mean_speed
+        );
+    }
+    if json {
+        println!("{}", serde_json::to_string(summary)?);
+        return Ok(());
+    }
+    let per_km = |x: Option<f64>, digits: usize| match x {
+        Some(x) => format!("{x:.digits$} g/km"),
+        None => "undefined (standing traffic)".into(),
+    };
+    let r = &summary.roles;
+    println!("scenario     {}", summary.name);
+    println!(
+        "strategy     {}  (topology {})",
+        summary.strategy, summary.topology
+    );
+    println!(
+        "vehicles     {}  (CAVs {}: HV {}, LV1 {}, LV2 {}, PV {})",
+        summary.vehicles, summary.cavs, r.hv, r.lv1, r.lv2, r.pv
+    );
+    println!(
+        "simulated    {} s in {} steps",
+        summary.duration, summary.steps
+    );
+    println!("mean speed   {:.3} m/s", f.mean_speed);
+    println!("fuel         {}", per_km(f.fuel_g_per_km, 2));
+    println!("CO2          {}", per_km(f.co2_g_per_km, 2));
+    println!("NOx          {}", per_km(f.nox_g_per_km, 5));
+    println!("VOC          {}", per_km(f.voc_g_per_km, 5));
+    println!("PM           {}", per_km(f.pm_g_per_km, 6));
+    println!("collisions   {}", f.collisions);
+    println!("min gap      {:.3} m", f.min_gap);
+    Ok(())
+}
+
+/// Reports how fast a run went, on stderr.
+pub fn rate(steps: u64, simulated: f64, vehicles: u32, elapsed: Duration) {
+    let seconds = elapsed.as_secs_f64().max(1e-9);
+    eprintln!(
+        "{steps} steps ({simulated} s simulated) in {seconds:.3} s: {:.0} steps/s, {:.1} M vehicle-steps/s",
+        steps as f64 / seconds,
+        steps as f64 * vehicles as f64 / seconds / 1e6
+    );
+}
