@@ -22,6 +22,10 @@ struct Cli {
 enum Command {
     /// Run a scenario with the inline engine (no bus).
     Run(commands::run::Args),
+    /// Run a scenario on Zenoh: a clock, one node per vehicle, a recorder.
+    Launch(commands::launch::Args),
+    /// Start one node by hand (clock, vehicle, worker or recorder).
+    Node(commands::node::Args),
     /// String stability of the laws (paper Table 4, Fig. 6).
     Stability(commands::stability::Args),
     /// Simulated composition against Eqs. 1-6 (paper Section 3.5, Table 1).
@@ -49,13 +53,16 @@ fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("PLATOON_LOG")
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+                // Zenoh logs undeclarations racing a closing session as errors.
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=off")),
         )
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Run(args) => commands::run::main(args),
+        Command::Launch(args) => commands::launch::main(args),
+        Command::Node(args) => commands::node::main(args),
         Command::Stability(args) => commands::stability::main(args),
         Command::Composition(args) => commands::composition::main(args),
     };

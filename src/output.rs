@@ -55,3 +55,34 @@ pub fn rate(steps: u64, simulated: f64, vehicles: u32, elapsed: Duration) {
         steps as f64 * vehicles as f64 / seconds / 1e6
     );
 }
+
+/// A progress bar on stderr: steps, simulated time, steps per second.
+pub struct Progress {
+    bar: indicatif::ProgressBar,
+    dt: f64,
+}
+
+impl Progress {
+    pub fn new(steps: u64, dt: f64, vehicles: u32) -> Progress {
+        let bar = indicatif::ProgressBar::new(steps);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{bar:30} {pos}/{len} steps  {msg}  {per_sec}  eta {eta}",
+            )
+            .expect("a valid template"),
+        );
+        bar.set_message(format!("t = 0 s, {vehicles} vehicles"));
+        Progress { bar, dt }
+    }
+
+    pub fn set(&self, step: u64) {
+        self.bar.set_position(step);
+        if step % 100 == 0 {
+            self.bar.set_message(format!("t = {:.0} s", step as f64 * self.dt));
+        }
+    }
+
+    pub fn finish(&self) {
+        self.bar.finish_and_clear();
+    }
+}

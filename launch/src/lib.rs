@@ -1,1 +1,182 @@
-//! placeholder
+//! The platoon launcher: starts a run's clock, vehicles and recorder on
+//! Zenoh, hosted one of three ways, and waits for the run to end.
+//!
+//! - `tasks`: every node a tokio task on one shared peer session (nothing
+//!   listens unless asked; no router, no network set-up).
+//! - `workers:K`: the vehicles spread over K worker processes, clients of a
+//!   router session the launcher opens on a free loopback port.
+//! - `processes`: every vehicle its own process, likewise.
+//!
+//! The clock and the recorder always live in the launcher's process.
+
+use std::future::Future;
+use std::path::PathBuf;
+use std::process::Stdio;
+use std::sync::Arc;
+use std::time::Duration;
+
+use anyhow::{bail, Context};
+use platoon_model::engine::Summary;
+use platoon_model::run::RunSpec;
+use platoon_nodes::bus::BusOptions;
+use platoon_nodes::clock::{self, ClockOptions};
+use platoon_nodes::recorder::{self, RecorderReport};
+use platoon_nodes::vehicle::{self, Ended};
+use platoon_nodes::worker;
+use tokio::process::{Child, Command};
+
+/// Where the vehicle nodes run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Hosting {
+    Tasks,
+    Workers(u32),
+    Processes,
+}
+
+impl std::str::FromStr for Hosting {
+    type Err = String;
+    fn from_str(text: &str) -> Result<Hosting, String> {
+        let expected = "expected tasks, workers:K (K >= 1) or processes";
+        match text {
+            "tasks" => Ok(Hosting::Tasks),
+            "processes" => Ok(Hosting::Processes),
+            _ => match text.strip_prefix("workers:").map(str::parse::<u32>) {
+                Some(Ok(k)) if k >= 1 => Ok(Hosting::Workers(k)),
+                _ => Err(format!("unknown hosting `{text}`: {expected}")),
+            },
+        }
+    }
+}
+
+/// Everything a launch needs besides the run itself.
+#[derive(Debug, Clone)]
+pub struct LaunchOptions {
+    pub hosting: Hosting,
+    /// The recording to write, if any.
+    pub record: Option<PathBuf>,
+    /// The launcher session's Zenoh options (`--listen`, `--connect`, `--zenoh-config`).
+    pub bus: BusOptions,
+    pub clock: ClockOptions,
+    /// The `platoon` executable, for worker and vehicle processes.
+    pub executable: PathBuf,
+}
+
+/// A finished run.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    pub summary: Summary,
+    /// Wall time of the lockstep.
+    pub elapsed: Duration,
+    pub recording: Option<RecorderReport>,
+    pub malformed: u64,
+}
+
+/// A free TCP port on the loopback interface.
+fn free_port() -> anyhow::Result<u16> {
+    let listener = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free loopback port")?;
+    Ok(listener.local_addr()?.port())
+}
+
+/// Launches `spec` and waits for the end. `progress` hears every finished
+/// step; `cancel` aborts the run (the recording is still closed properly).
+pub async fn launch(
+    spec: Arc<RunSpec>,
+    options: &LaunchOptions,
+    progress: impl FnMut(u64),
+    cancel: impl Future<Output = ()>,
+) -> anyhow::Result<Outcome> {
+    let mut bus = options.bus.clone();
+    let mut endpoint = None;
+    if options.hosting != Hosting::Tasks {
+        let local = format!("tcp/127.0.0.1:{}", free_port()?);
+        bus.mode = Some("router".into());
+        bus.listen.push(local.clone());
+        endpoint = Some(local);
+    }
+    let session = bus.open().await?;
+
+    let recorder = options.record.as_ref().map(|path| {
+        let (session, spec, path) = (session.clone(), spec.clone(), path.clone());
+        tokio::spawn(async move { recorder::run(session, spec, &path).await })
+    });
+    let mut clock_options = options.clock.clone();
+    clock_options.expect_recorder = recorder.is_some();
+
+    let mut vehicles = Vec::new();
+    let mut children: Vec<Child> = Vec::new();
+    let n = spec.roster.ring.vehicles;
+    match (options.hosting, &endpoint) {
+        (Hosting::Tasks, _) => {
+            for id in 0..n {
+                vehicles.push(tokio::spawn(vehicle::run(session.clone(), spec.clone(), id)));
+            }
+        }
+        (Hosting::Workers(k), Some(endpoint)) => {
+            for w in 0..k.min(n) {
+                let ids = worker::share(n, w, k.min(n));
+                let range = format!("{}-{}", ids[0], ids[ids.len() - 1]);
+                children.push(spawn_node(options, &spec.run, endpoint, &["worker", "--vehicles", &range])?);
+            }
+        }
+        (Hosting::Processes, Some(endpoint)) => {
+            for id in 0..n {
+                children.push(spawn_node(options, &spec.run, endpoint, &["vehicle", "--id", &id.to_string()])?);
+            }
+        }
+        _ => unreachable!("non-task hosting has an endpoint"),
+    }
+
+    let report = clock::run(&session, &spec, &clock_options, progress, cancel).await;
+    let recording = match recorder {
+        Some(task) => Some(task.await.context("the recorder task")??),
+        None => None,
+    };
+    // The nodes exit on Stop or Error; give them a moment, then end them.
+    for task in vehicles {
+        match tokio::time::timeout(Duration::from_secs(5), task).await {
+            Ok(Ok(Ok(Ended::Stopped | Ended::Aborted(_)))) => {}
+            Ok(Ok(Err(e))) => tracing::warn!("a vehicle task failed: {e:#}"),
+            Ok(Err(e)) => tracing::warn!("a vehicle task panicked: {e}"),
+            Err(_) => tracing::warn!("a vehicle task did not stop"),
+        }
+    }
+    for mut child in children {
+        if tokio::time::timeout(Duration::from_secs(5), child.wait()).await.is_err() {
+            let _ = child.kill().await;
+        }
+    }
+    let _ = session.close().await;
+    let report = report.map_err(|e| match &recording {
+        Some(r) => e.context(format!("run {} failed (recording closed: {})", spec.run, r.path.display())),
+        None => e.context(format!("run {} failed", spec.run)),
+    })?;
+    Ok(Outcome { summary: report.summary, elapsed: report.elapsed, recording, malformed: report.malformed })
+}
+
+fn spawn_node(options: &LaunchOptions, run: &str, endpoint: &str, args: &[&str]) -> anyhow::Result<Child> {
+    let mut command = Command::new(&options.executable);
+    command
+        .arg("node")
+        .args(args)
+        .args(["--run", run, "--mode", "client", "--connect", endpoint])
+        .stdin(Stdio::null())
+        .stdout(Stdio::null())
+        .kill_on_drop(true);
+    let child = command
+        .spawn()
+        .with_context(|| format!("starting {} node {}", options.executable.display(), args.join(" ")))?;
+    Ok(child)
+}
+
+/// Parses a vehicle range `A-B` (inclusive) or a single id.
+pub fn parse_vehicles(text: &str) -> anyhow::Result<Vec<u32>> {
+    let parse = |s: &str| s.trim().parse::<u32>().with_context(|| format!("`{s}` is not a vehicle id"));
+    let ids = match text.split_once('-') {
+        Some((a, b)) => (parse(a)?..=parse(b)?).collect::<Vec<_>>(),
+        None => vec![parse(text)?],
+    };
+    if ids.is_empty() {
+        bail!("empty vehicle range `{text}`");
+    }
+    Ok(ids)
+}

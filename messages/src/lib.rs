@@ -55,8 +55,8 @@ pub struct Tick {
 
 /// Run control on `platoon/<run>/control`.
 ///
-/// Layout: a `u32` variant index (0 start, 1 stop, 2 error) followed by the
-/// variant's fields; strings as a `u64` length and UTF-8 bytes.
+/// Layout: a `u32` variant index (0 start, 1 stop, 2 error, 3 hello)
+/// followed by the variant's fields; strings as a `u64` length and UTF-8 bytes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Control {
     /// Every node is present and every link is live; the lockstep begins.
@@ -65,4 +65,15 @@ pub enum Control {
     Stop,
     /// The run failed; nodes exit. The text says why.
     Error { message: String },
+    /// The handshake: every vehicle answers with its step-0 state and, once it
+    /// holds the step-0 states it reads, a [`Ready`]. Repeated until all are.
+    Hello,
+}
+
+/// A node's answer to [`Control::Hello`] on `platoon/<run>/ready`: it holds
+/// every step-0 state it reads, so every link it depends on is live.
+#[derive(Debug, Clone, PartialEq, Eq, Hash, Serialize, Deserialize)]
+pub struct Ready {
+    /// `vehicle/<id>` or `recorder`.
+    pub node: String,
 }

@@ -36,6 +36,16 @@ pub fn control(run: &str) -> String {
     format!("platoon/{run}/control")
 }
 
+/// Handshake answers: `platoon/<run>/ready`.
+pub fn ready(run: &str) -> String {
+    format!("platoon/{run}/ready")
+}
+
+/// Liveliness tokens of all nodes of a run: `platoon/<run>/alive/**`.
+pub fn alive_all(run: &str) -> String {
+    format!("platoon/{run}/alive/**")
+}
+
 /// Liveliness token of a node: `platoon/<run>/alive/<node>`.
 pub fn alive(run: &str, node: &str) -> String {
     format!("platoon/{run}/alive/{node}")

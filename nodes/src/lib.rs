@@ -1,1 +1,38 @@
-//! placeholder
+//! The platoon nodes on Zenoh: vehicle, clock, recorder and worker.
+//!
+//! Each node is a small async program around one loop, and every node of a
+//! run shares the same key expressions (`platoon_messages::topics`), codec and
+//! session set-up ([`bus`]). The lockstep:
+//!
+//! 1. The clock serves the run's spec (scenario and roster) on a queryable,
+//!    so a node started anywhere fetches it by run id alone.
+//! 2. Handshake: the clock repeats `Control::Hello` until every vehicle has
+//!    answered with its step-0 state and a `Ready` (it holds the step-0
+//!    states it reads: every link it depends on is live), and the recorder
+//!    likewise. Declarations propagate asynchronously in Zenoh; this proves
+//!    they have arrived before anything depends on them.
+//! 3. `Control::Start`, then tick k for k = 0..K-1: every vehicle, once it
+//!    holds the step-k states it reads, steps its law (the same
+//!    [`platoon_model::engine::next_state`] the inline engine runs) and
+//!    publishes its step-(k+1) state; the clock sends tick k+1 only when all N
+//!    step-(k+1) states are in.
+//! 4. `Control::Stop` (or `Control::Error`): every node exits.
+//!
+//! Nodes announce themselves with liveliness tokens; the clock treats a
+//! token that disappears mid-run as a node that died.
+
+pub mod bus;
+pub mod clock;
+pub mod neighbours;
+pub mod recorder;
+pub mod spec;
+pub mod vehicle;
+pub mod worker;
+
+/// Node names as they appear in liveliness tokens and `Ready` messages.
+pub fn vehicle_node(id: u32) -> String {
+    format!("vehicle/{id}")
+}
+
+/// The recorder's node name.
+pub const RECORDER_NODE: &str = "recorder";

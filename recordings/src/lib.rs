@@ -1,1 +1,105 @@
-//! placeholder
+//! MCAP recordings of platoon runs: one file per run, a channel per topic,
+//! payloads exactly as they crossed the bus, log time = simulation time, and
+//! the run's scenario, roster and launch file inside, so a recording can be
+//! analysed, plotted and replayed with nothing else.
+//!
+//! Layout (format version 1):
+//! - metadata record `platoon`: `format_version`, `run`, `scenario` (JSON),
+//!   `roster` (JSON), written before any message;
+//! - attachment `launch.toml`: the launch file;
+//! - channels `platoon/<run>/vehicle/<id>/state`, `platoon/<run>/clock`,
+//!   `platoon/<run>/control`, message encoding `bincode` (see `messages`),
+//!   with schemas `platoon.VehicleState`, `platoon.Tick`, `platoon.Control`;
+//! - zstd-compressed chunks.
+
+pub mod reader;
+pub mod writer;
+
+pub use reader::{RecordedMessage, RecordingReader};
+pub use writer::RecordingWriter;
+
+/// The recording format this crate writes and reads.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// A recording that cannot be read, and why.
+#[derive(Debug, thiserror::Error)]
+pub enum RecordingError {
+    #[error("{path}: not an MCAP file")]
+    NotMcap { path: String },
+    #[error("{path}: truncated after {messages} messages ({detail})")]
+    Truncated {
+        path: String,
+        messages: u64,
+        detail: String,
+    },
+    #[error("{path}: no `platoon` metadata (scenario and roster): not a platoon recording")]
+    MissingScenario { path: String },
+    #[error("{path}: recording format version {found} is newer than this program's {FORMAT_VERSION}")]
+    NewerFormat { path: String, found: String },
+    #[error("{path}: unknown message schema `{schema}` on channel {topic}")]
+    UnknownSchema {
+        path: String,
+        topic: String,
+        schema: String,
+    },
+    #[error("{path}: malformed `platoon` metadata: {detail}")]
+    BadMetadata { path: String, detail: String },
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("{path}: {source}")]
+    Mcap {
+        path: String,
+        source: mcap::McapError,
+    },
+}
+
+/// Message kinds by schema name.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kind {
+    State,
+    Tick,
+    Control,
+}
+
+impl Kind {
+    pub fn schema_name(self) -> &'static str {
+        match self {
+            Kind::State => "platoon.VehicleState",
+            Kind::Tick => "platoon.Tick",
+            Kind::Control => "platoon.Control",
+        }
+    }
+
+    /// The kind of a topic of the run, by its last chunk.
+    pub fn of_topic(topic: &str) -> Option<Kind> {
+        if topic.ends_with("/state") {
+            Some(Kind::State)
+        } else if topic.ends_with("/clock") {
+            Some(Kind::Tick)
+        } else if topic.ends_with("/control") {
+            Some(Kind::Control)
+        } else {
+            None
+        }
+    }
+
+    fn of_schema(name: &str) -> Option<Kind> {
+        [Kind::State, Kind::Tick, Kind::Control]
+            .into_iter()
+            .find(|k| k.schema_name() == name)
+    }
+
+    /// The schema text: the byte layout of the bincode payload.
+    fn layout(self) -> &'static str {
+        match self {
+            Kind::State => "little-endian, 44 bytes: u32 id, u64 step, f64 t, f64 x, f64 v, f64 a",
+            Kind::Tick => "little-endian, 16 bytes: u64 step, f64 t",
+            Kind::Control => {
+                "little-endian: u32 variant (0 Start{u64 steps}, 1 Stop, 2 Error{u64 len, utf-8 message})"
+            }
+        }
+    }
+}

@@ -1,6 +1,9 @@
 //! One module per subcommand.
 
+pub mod bus;
 pub mod composition;
+pub mod launch;
+pub mod node;
 pub mod run;
 pub mod stability;
 

@@ -25,6 +25,7 @@ pub mod metrics;
 pub mod random;
 pub mod ring;
 pub mod roster;
+pub mod run;
 pub mod scenario;
 pub mod stability;
 pub mod strategy;

@@ -1,0 +1,51 @@
+//! What every node of a run needs to know: the run id, the scenario, the
+//! roster and the launch file. Served to late or remote nodes over the bus
+//! and carried inside every recording.
+
+use serde::{Deserialize, Serialize};
+
+use platoon_messages::VehicleState;
+
+use crate::roster::Roster;
+use crate::scenario::Scenario;
+use crate::Kinematics;
+
+/// One run, fully resolved.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunSpec {
+    /// Run id: the `<run>` of every key.
+    pub run: String,
+    pub scenario: Scenario,
+    pub roster: Roster,
+    /// The launch file as the user wrote it (before `--set`).
+    pub launch_file: String,
+}
+
+impl RunSpec {
+    pub fn new(run: impl Into<String>, scenario: Scenario, launch_file: impl Into<String>) -> RunSpec {
+        let roster = Roster::build(&scenario);
+        RunSpec {
+            run: run.into(),
+            scenario,
+            roster,
+            launch_file: launch_file.into(),
+        }
+    }
+
+    /// The message vehicle `id` publishes for its state at `step`.
+    pub fn state_message(&self, id: u32, step: u64, state: Kinematics) -> VehicleState {
+        VehicleState {
+            id,
+            step,
+            t: self.scenario.time(step),
+            x: state.x,
+            v: state.v,
+            a: state.a,
+        }
+    }
+
+    /// The log time of step k in nanoseconds of simulated time.
+    pub fn log_time(&self, step: u64) -> u64 {
+        (self.scenario.time(step) * 1e9).round() as u64
+    }
+}

@@ -1,0 +1,106 @@
+//! Zenoh session set-up, written once for every node and the launcher.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use tokio::sync::mpsc::UnboundedSender;
+use zenoh::qos::CongestionControl;
+use zenoh::sample::Sample;
+use zenoh::{Config, Session};
+
+/// Converts a Zenoh error (a boxed error that `?` cannot convert).
+pub fn zerr(error: zenoh::Error) -> anyhow::Error {
+    anyhow::Error::from_boxed(error)
+}
+
+/// How a node joins the Zenoh network.
+#[derive(Debug, Clone, Default)]
+pub struct BusOptions {
+    /// `peer`, `client` or `router`; peer by default.
+    pub mode: Option<String>,
+    /// Endpoints to listen on (`tcp/127.0.0.1:7447`); none by default.
+    pub listen: Vec<String>,
+    /// Endpoints to connect to.
+    pub connect: Vec<String>,
+    /// A Zenoh JSON5 configuration file; the options above override it.
+    pub config_file: Option<PathBuf>,
+}
+
+impl BusOptions {
+    /// The Zenoh configuration: multicast scouting off and nothing listening
+    /// unless asked (a default peer would listen on every interface).
+    pub fn config(&self) -> anyhow::Result<Config> {
+        let mut config = match &self.config_file {
+            Some(path) => Config::from_file(path)
+                .map_err(zerr)
+                .with_context(|| format!("reading Zenoh configuration {}", path.display()))?,
+            None => Config::default(),
+        };
+        let list = |endpoints: &[String]| {
+            serde_json::to_string(endpoints).expect("a list of strings serialises")
+        };
+        let mut set = |key: &str, value: String| {
+            config
+                .insert_json5(key, &value)
+                .map_err(zerr)
+                .with_context(|| format!("setting Zenoh {key} = {value}"))
+        };
+        if let Some(mode) = &self.mode {
+            set("mode", format!("\"{mode}\""))?;
+        }
+        if self.config_file.is_none() || !self.listen.is_empty() {
+            set("listen/endpoints", list(&self.listen))?;
+        }
+        if self.config_file.is_none() || !self.connect.is_empty() {
+            set("connect/endpoints", list(&self.connect))?;
+        }
+        if self.config_file.is_none() {
+            set("scouting/multicast/enabled", "false".into())?;
+        }
+        Ok(config)
+    }
+
+    /// Opens a session.
+    pub async fn open(&self) -> anyhow::Result<Session> {
+        let config = self.config()?;
+        zenoh::open(config)
+            .await
+            .map_err(zerr)
+            .context("opening the Zenoh session")
+    }
+}
+
+/// Declares a publisher for the lockstep: never drops (blocking congestion
+/// control; delivery is reliable by default).
+pub async fn lockstep_publisher(
+    session: &Session,
+    key: String,
+) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    session
+        .declare_publisher(key)
+        .congestion_control(CongestionControl::Block)
+        .await
+        .map_err(zerr)
+}
+
+/// Subscribes to `key`, forwarding each sample's key and payload into
+/// `events` through `map`. The callback runs on Zenoh's thread (or the
+/// publisher's, in one session), so it only decodes and forwards.
+pub async fn forward<E: Send + 'static>(
+    session: &Session,
+    key: String,
+    events: UnboundedSender<E>,
+    map: impl Fn(&str, &[u8]) -> Option<E> + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    session
+        .declare_subscriber(key)
+        .callback(move |sample: Sample| {
+            let payload = sample.payload().to_bytes();
+            if let Some(event) = map(sample.key_expr().as_str(), &payload) {
+                // A closed channel means the node is done: nothing to deliver.
+                let _ = events.send(event);
+            }
+        })
+        .await
+        .map_err(zerr)
+}

@@ -1,0 +1,159 @@
+//! The recorder node: subscribes to the whole run and writes one MCAP file.
+//!
+//! The Zenoh callback only copies the payload into a channel; an async task
+//! sorts out the handshake (it answers Hello once it has every vehicle's
+//! step-0 state, records each state once, skips the handshake chatter) and
+//! hands the messages to a writer thread, so file I/O never runs on the async
+//! threads. On Stop, Error, or the clock leaving, the file is finished.
+
+use std::path::{Path, PathBuf};
+use std::sync::mpsc as std_mpsc;
+
+use anyhow::Context;
+use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
+use platoon_model::run::RunSpec;
+use platoon_recordings::RecordingWriter;
+use tokio::sync::mpsc;
+use zenoh::sample::SampleKind;
+use zenoh::Session;
+
+use crate::bus::{forward, lockstep_publisher, zerr};
+use crate::vehicle::Ended;
+use crate::RECORDER_NODE;
+
+/// What the recorder wrote.
+#[derive(Debug, Clone)]
+pub struct RecorderReport {
+    pub path: PathBuf,
+    pub messages: u64,
+    pub malformed: u64,
+    pub ended: Ended,
+}
+
+enum Write {
+    Message { topic: String, log_time: u64, payload: Vec<u8> },
+}
+
+enum Event {
+    Sample(String, Vec<u8>),
+    ClockLeft,
+}
+
+/// Records run `spec` into `path` until the run ends.
+pub async fn run(session: Session, spec: std::sync::Arc<RunSpec>, path: &Path) -> anyhow::Result<RecorderReport> {
+    let run = spec.run.as_str();
+    let writer = RecordingWriter::create(path, &spec)?;
+    let (to_writer, writes) = std_mpsc::channel::<Write>();
+    let writer_thread = std::thread::Builder::new()
+        .name("recorder-writer".into())
+        .spawn(move || -> anyhow::Result<u64> {
+            let mut writer = writer;
+            let mut written = 0u64;
+            for Write::Message { topic, log_time, payload } in writes {
+                writer.write(&topic, log_time, &payload)?;
+                written += 1;
+            }
+            writer.finish()?;
+            Ok(written)
+        })
+        .context("starting the recorder's writer thread")?;
+
+    let (events, mut inbox) = mpsc::unbounded_channel();
+    let _all = forward(&session, topics::run_all(run), events.clone(), |key, payload| {
+        Some(Event::Sample(key.to_string(), payload.to_vec()))
+    })
+    .await?;
+    let _clock_watch = {
+        let events = events.clone();
+        session
+            .liveliness()
+            .declare_subscriber(topics::alive(run, "clock"))
+            .callback(move |sample| {
+                if sample.kind() == SampleKind::Delete {
+                    let _ = events.send(Event::ClockLeft);
+                }
+            })
+            .await
+            .map_err(zerr)?
+    };
+    drop(events);
+    let ready = lockstep_publisher(&session, topics::ready(run)).await?;
+    let _token = session.liveliness().declare_token(topics::alive(run, RECORDER_NODE)).await.map_err(zerr)?;
+
+    let n = spec.roster.ring.vehicles as usize;
+    let mut last_step: Vec<Option<u64>> = vec![None; n];
+    let mut step_zero = 0usize;
+    let mut current_step = 0u64;
+    let mut malformed = 0u64;
+    let ready_topic = topics::ready(run);
+    let control_topic = topics::control(run);
+    let clock_topic = topics::clock(run);
+    let write = |topic: String, log_time: u64, payload: Vec<u8>| {
+        // The writer thread ends only when this sender drops.
+        let _ = to_writer.send(Write::Message { topic, log_time, payload });
+    };
+    let ended = loop {
+        let Some(event) = inbox.recv().await else {
+            break Ended::Aborted("the session closed".into());
+        };
+        let (key, payload) = match event {
+            Event::Sample(key, payload) => (key, payload),
+            Event::ClockLeft => break Ended::Aborted("the clock left the run".into()),
+        };
+        if key == ready_topic {
+            continue;
+        }
+        if key == control_topic {
+            match codec::decode::<Control>(&payload) {
+                Ok(Control::Hello) => {
+                    if step_zero == n {
+                        ready.put(codec::encode(&Ready { node: RECORDER_NODE.into() })).await.map_err(zerr)?;
+                    }
+                }
+                Ok(control) => {
+                    write(key, spec.log_time(current_step), payload);
+                    match control {
+                        Control::Stop => break Ended::Stopped,
+                        Control::Error { message } => break Ended::Aborted(message),
+                        _ => {}
+                    }
+                }
+                Err(e) => {
+                    malformed += 1;
+                    tracing::warn!("recorder ignored a malformed message on {key}: {e}");
+                }
+            }
+        } else if key == clock_topic {
+            match codec::decode::<Tick>(&payload) {
+                Ok(tick) => write(key, spec.log_time(tick.step), payload),
+                Err(e) => {
+                    malformed += 1;
+                    tracing::warn!("recorder ignored a malformed message on {key}: {e}");
+                }
+            }
+        } else if topics::vehicle_of_state_key(run, &key).is_some() {
+            match codec::decode::<VehicleState>(&payload) {
+                Ok(state) if (state.id as usize) < n => {
+                    let last = &mut last_step[state.id as usize];
+                    if last.is_none_or(|l| state.step > l) {
+                        if last.is_none() {
+                            step_zero += 1;
+                        }
+                        *last = Some(state.step);
+                        current_step = current_step.max(state.step);
+                        write(key, spec.log_time(state.step), payload);
+                    }
+                }
+                Ok(_) | Err(_) => {
+                    malformed += 1;
+                    tracing::warn!("recorder ignored a malformed state on {key}");
+                }
+            }
+        }
+    };
+    drop(to_writer);
+    let messages = writer_thread
+        .join()
+        .map_err(|_| anyhow::anyhow!("the recorder's writer thread panicked"))??;
+    Ok(RecorderReport { path: path.to_path_buf(), messages, malformed, ended })
+}

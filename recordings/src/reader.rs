@@ -1,0 +1,226 @@
+//! Reading a recording as a stream, in file order, with bounded memory.
+
+use std::collections::HashMap;
+use std::fs::File;
+use std::io::{BufReader, Read};
+use std::path::Path;
+
+use mcap::parse_record;
+use mcap::records::{op, Record};
+use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use platoon_model::run::RunSpec;
+
+use crate::{Kind, RecordingError, FORMAT_VERSION};
+
+/// One recorded message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RecordedMessage {
+    pub topic: String,
+    pub kind: Kind,
+    /// Simulated time (ns).
+    pub log_time: u64,
+    pub data: Vec<u8>,
+}
+
+struct Channel {
+    topic: String,
+    kind: Kind,
+}
+
+/// A recording opened for streaming. The run's spec is read on opening (it
+/// precedes every message); messages then come one at a time.
+pub struct RecordingReader {
+    file: BufReader<File>,
+    reader: LinearReader,
+    state: State,
+    pending: Option<RecordedMessage>,
+    done: bool,
+}
+
+/// What the records read so far have established.
+struct State {
+    path: String,
+    schemas: HashMap<u16, String>,
+    channels: HashMap<u16, Channel>,
+    spec: Option<RunSpec>,
+    messages: u64,
+}
+
+impl RecordingReader {
+    /// Opens `path` and reads up to the run's metadata.
+    pub fn open(path: &Path) -> Result<RecordingReader, RecordingError> {
+        let name = path.display().to_string();
+        let mut file = File::open(path).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
+        let mut magic = [0u8; 8];
+        let read = file.read(&mut magic).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
+        if read < 8 || magic != mcap::MAGIC {
+            return Err(RecordingError::NotMcap { path: name });
+        }
+        let file = File::open(path).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
+        let mut recording = RecordingReader {
+            file: BufReader::with_capacity(1 << 20, file),
+            reader: LinearReader::new_with_options(
+                LinearReaderOptions::default()
+                    .with_validate_chunk_crcs(true)
+                    .with_record_length_limit(1 << 30),
+            ),
+            state: State {
+                path: name.clone(),
+                schemas: HashMap::new(),
+                channels: HashMap::new(),
+                spec: None,
+                messages: 0,
+            },
+            pending: None,
+            done: false,
+        };
+        while recording.state.spec.is_none() {
+            match recording.next_record()? {
+                Some(message) => {
+                    recording.pending = Some(message);
+                    break;
+                }
+                None if recording.done => break,
+                None => {}
+            }
+        }
+        if recording.state.spec.is_none() {
+            return Err(RecordingError::MissingScenario { path: name });
+        }
+        Ok(recording)
+    }
+
+    /// The run the recording holds.
+    pub fn spec(&self) -> &RunSpec {
+        self.state.spec.as_ref().expect("checked on open")
+    }
+
+    /// Messages read so far.
+    pub fn messages(&self) -> u64 {
+        self.state.messages
+    }
+
+    /// The next message, None at the end, or an error (a truncated file
+    /// yields every message before the cut, then `Truncated`).
+    pub fn next_message(&mut self) -> Option<Result<RecordedMessage, RecordingError>> {
+        if let Some(message) = self.pending.take() {
+            return Some(Ok(message));
+        }
+        loop {
+            if self.done {
+                return None;
+            }
+            match self.next_record() {
+                Ok(Some(message)) => return Some(Ok(message)),
+                Ok(None) => {}
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            }
+        }
+    }
+
+    /// Reads one record: Some(message) for a message, None for anything else.
+    fn next_record(&mut self) -> Result<Option<RecordedMessage>, RecordingError> {
+        loop {
+            let Some(event) = self.reader.next_event() else {
+                self.done = true;
+                return Ok(None);
+            };
+            let state = &mut self.state;
+            let event = event.map_err(|e| state.classify(e))?;
+            match event {
+                LinearReadEvent::ReadRequest(need) => {
+                    let buffer = self.reader.insert(need);
+                    let n = self
+                        .file
+                        .read(buffer)
+                        .map_err(|source| RecordingError::Io { path: state.path.clone(), source })?;
+                    self.reader.notify_read(n);
+                }
+                LinearReadEvent::Record { opcode, data } => {
+                    if opcode == op::DATA_END {
+                        self.done = true;
+                        return Ok(None);
+                    }
+                    let record = parse_record(opcode, data)
+                        .map_err(|source| RecordingError::Mcap { path: state.path.clone(), source })?;
+                    return state.handle(record);
+                }
+            }
+        }
+    }
+}
+
+impl State {
+
+    fn handle(&mut self, record: Record<'_>) -> Result<Option<RecordedMessage>, RecordingError> {
+        match record {
+            Record::Schema { header, .. } => {
+                self.schemas.insert(header.id, header.name);
+            }
+            Record::Channel(channel) => {
+                let schema = self.schemas.get(&channel.schema_id).cloned().unwrap_or_default();
+                let kind = Kind::of_schema(&schema).ok_or_else(|| RecordingError::UnknownSchema {
+                    path: self.path.clone(),
+                    topic: channel.topic.clone(),
+                    schema: schema.clone(),
+                })?;
+                self.channels.insert(channel.id, Channel { topic: channel.topic, kind });
+            }
+            Record::Message { header, data } => {
+                let channel = self.channels.get(&header.channel_id).ok_or_else(|| RecordingError::Mcap {
+                    path: self.path.clone(),
+                    source: mcap::McapError::UnknownChannel(header.sequence, header.channel_id),
+                })?;
+                self.messages += 1;
+                return Ok(Some(RecordedMessage {
+                    topic: channel.topic.clone(),
+                    kind: channel.kind,
+                    log_time: header.log_time,
+                    data: data.into_owned(),
+                }));
+            }
+            Record::Metadata(metadata) if metadata.name == "platoon" => {
+                self.spec = Some(self.parse_spec(&metadata.metadata)?);
+            }
+            Record::Attachment { header, data, .. } if header.name == "launch.toml" => {
+                if let Some(spec) = self.spec.as_mut() {
+                    spec.launch_file = String::from_utf8_lossy(&data).into_owned();
+                }
+            }
+            _ => {}
+        }
+        Ok(None)
+    }
+
+    fn parse_spec(&self, map: &std::collections::BTreeMap<String, String>) -> Result<RunSpec, RecordingError> {
+        let bad = |detail: String| RecordingError::BadMetadata { path: self.path.clone(), detail };
+        let version = map.get("format_version").ok_or_else(|| bad("no format_version".into()))?;
+        match version.parse::<u32>() {
+            Ok(v) if v <= FORMAT_VERSION => {}
+            _ => {
+                return Err(RecordingError::NewerFormat { path: self.path.clone(), found: version.clone() });
+            }
+        }
+        let field = |key: &str| map.get(key).ok_or_else(|| bad(format!("no `{key}`")));
+        Ok(RunSpec {
+            run: field("run")?.clone(),
+            scenario: serde_json::from_str(field("scenario")?).map_err(|e| bad(format!("scenario: {e}")))?,
+            roster: serde_json::from_str(field("roster")?).map_err(|e| bad(format!("roster: {e}")))?,
+            launch_file: String::new(),
+        })
+    }
+
+    fn classify(&self, error: mcap::McapError) -> RecordingError {
+        match error {
+            mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc => RecordingError::Truncated {
+                path: self.path.clone(),
+                messages: self.messages,
+                detail: error.to_string(),
+            },
+            source => RecordingError::Mcap { path: self.path.clone(), source },
+        }
+    }
+}

@@ -1,0 +1,116 @@
+//! Writing a recording.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::Path;
+
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Attachment, Compression, WriteOptions, Writer};
+use platoon_model::run::RunSpec;
+
+use crate::{Kind, RecordingError, FORMAT_VERSION};
+
+/// An open recording. Dropping it without [`finish`](Self::finish) still
+/// closes the file properly (the mcap writer finishes on drop).
+pub struct RecordingWriter {
+    path: String,
+    writer: Writer<BufWriter<File>>,
+    schemas: HashMap<&'static str, u16>,
+    channels: HashMap<String, u16>,
+    sequence: u32,
+}
+
+impl RecordingWriter {
+    /// Creates the file and writes the run's metadata and launch file.
+    pub fn create(path: &Path, spec: &RunSpec) -> Result<RecordingWriter, RecordingError> {
+        let name = path.display().to_string();
+        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+            std::fs::create_dir_all(parent).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
+        }
+        let file = File::create(path).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
+        let mcap = |source| RecordingError::Mcap { path: name.clone(), source };
+        let mut writer = WriteOptions::new()
+            .compression(Some(Compression::Zstd))
+            .compression_threads(0)
+            .profile("platoon")
+            .library(concat!("platoon/", env!("CARGO_PKG_VERSION")))
+            .create(BufWriter::with_capacity(1 << 20, file))
+            .map_err(mcap)?;
+        let mut metadata = BTreeMap::new();
+        metadata.insert("format_version".to_string(), FORMAT_VERSION.to_string());
+        metadata.insert("run".to_string(), spec.run.clone());
+        metadata.insert("scenario".to_string(), serde_json::to_string(&spec.scenario).expect("serialisable"));
+        metadata.insert("roster".to_string(), serde_json::to_string(&spec.roster).expect("serialisable"));
+        writer
+            .write_metadata(&Metadata { name: "platoon".into(), metadata })
+            .map_err(mcap)?;
+        writer
+            .attach(&Attachment {
+                log_time: 0,
+                create_time: 0,
+                name: "launch.toml".into(),
+                media_type: "application/toml".into(),
+                data: spec.launch_file.as_bytes().into(),
+            })
+            .map_err(mcap)?;
+        Ok(RecordingWriter {
+            path: name,
+            writer,
+            schemas: HashMap::new(),
+            channels: HashMap::new(),
+            sequence: 0,
+        })
+    }
+
+    /// Writes one message of `topic` at `log_time` (ns of simulated time).
+    pub fn write(&mut self, topic: &str, log_time: u64, payload: &[u8]) -> Result<(), RecordingError> {
+        let channel = match self.channels.get(topic) {
+            Some(&id) => id,
+            None => self.add_channel(topic)?,
+        };
+        self.sequence = self.sequence.wrapping_add(1);
+        self.writer
+            .write_to_known_channel(
+                &MessageHeader { channel_id: channel, sequence: self.sequence, log_time, publish_time: log_time },
+                payload,
+            )
+            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
+    }
+
+    fn add_channel(&mut self, topic: &str) -> Result<u16, RecordingError> {
+        let mcap = |source| RecordingError::Mcap { path: self.path.clone(), source };
+        let schema = match Kind::of_topic(topic) {
+            Some(kind) => match self.schemas.get(kind.schema_name()) {
+                Some(&id) => id,
+                None => {
+                    let id = self
+                        .writer
+                        .add_schema(kind.schema_name(), "platoon-layout", kind.layout().as_bytes())
+                        .map_err(mcap)?;
+                    self.schemas.insert(kind.schema_name(), id);
+                    id
+                }
+            },
+            None => 0,
+        };
+        let id = self.writer.add_channel(schema, topic, "bincode", &BTreeMap::new()).map_err(mcap)?;
+        self.channels.insert(topic.to_string(), id);
+        Ok(id)
+    }
+
+    /// Makes everything written so far durable (closes the current chunk).
+    pub fn flush(&mut self) -> Result<(), RecordingError> {
+        self.writer
+            .flush()
+            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
+    }
+
+    /// Writes the summary and closes the file.
+    pub fn finish(mut self) -> Result<(), RecordingError> {
+        self.writer
+            .finish()
+            .map(|_| ())
+            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
+    }
+}

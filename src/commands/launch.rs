@@ -1,0 +1,110 @@
+//! `platoon launch`: the run on Zenoh, with a clock, one node per vehicle and
+//! a recorder.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use platoon_launch::{Hosting, LaunchOptions};
+use platoon_messages::topics;
+use platoon_model::run::RunSpec;
+use platoon_nodes::clock::ClockOptions;
+
+use super::bus::BusArgs;
+use crate::output;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Launch file (TOML with [scenario] and [topology]).
+    file: PathBuf,
+    /// Override a key: `--set penetration=0.4`, `--set topology.kind=pf`.
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    sets: Vec<String>,
+    /// Where the vehicle nodes run: tasks, workers:K or processes.
+    #[arg(long, default_value = "tasks", value_parser = clap::value_parser!(Hosting))]
+    hosting: Hosting,
+    /// The recording (default recordings/<name>-<run>.mcap).
+    #[arg(long, value_name = "OUT.mcap")]
+    record: Option<PathBuf>,
+    /// Do not record.
+    #[arg(long, conflicts_with = "record")]
+    no_record: bool,
+    /// Run id (default <name>-<unix ms>): the <run> of every key.
+    #[arg(long)]
+    run: Option<String>,
+    /// Seconds a step may wait for its states before the run fails.
+    #[arg(long, default_value_t = 10.0)]
+    step_timeout: f64,
+    /// Seconds every node has to join.
+    #[arg(long, default_value_t = 60.0)]
+    startup_timeout: f64,
+    #[command(flatten)]
+    bus: BusArgs,
+    /// Print the summary as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+/// A run id from the scenario name and the clock, safe in a key expression.
+pub fn default_run_id(name: &str) -> String {
+    let millis = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_millis())
+        .unwrap_or(0);
+    let name: String = name
+        .chars()
+        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .collect();
+    format!("{name}-{millis}")
+}
+
+pub fn timeout(key: &str, seconds: f64) -> anyhow::Result<Duration> {
+    Duration::try_from_secs_f64(seconds)
+        .ok()
+        .filter(|d| !d.is_zero())
+        .ok_or_else(|| crate::bad_input(format!("--{key} {seconds} is invalid: expected seconds > 0")))
+}
+
+pub fn main(args: Args) -> anyhow::Result<()> {
+    let (scenario, launch_file) = super::load_scenario(&args.file, &args.sets)?;
+    let run = args.run.clone().unwrap_or_else(|| default_run_id(&scenario.name));
+    if !topics::is_valid_run_id(&run) {
+        return Err(crate::bad_input(format!(
+            "--run `{run}` is invalid: expected letters, digits, '-', '_' or '.'"
+        )));
+    }
+    let record = (!args.no_record)
+        .then(|| args.record.clone().unwrap_or_else(|| PathBuf::from(format!("recordings/{}-{run}.mcap", scenario.name))));
+    let options = LaunchOptions {
+        hosting: args.hosting,
+        record,
+        bus: args.bus.options(None)?,
+        clock: ClockOptions {
+            expect_recorder: false,
+            startup_timeout: timeout("startup-timeout", args.startup_timeout)?,
+            step_timeout: timeout("step-timeout", args.step_timeout)?,
+        },
+        executable: std::env::current_exe()?,
+    };
+    let spec = Arc::new(RunSpec::new(run, scenario, launch_file));
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let progress = output::Progress::new(spec.scenario.steps(), spec.scenario.dt, spec.roster.ring.vehicles);
+    let outcome = runtime.block_on(platoon_launch::launch(
+        spec.clone(),
+        &options,
+        |step| progress.set(step),
+        async {
+            let _ = tokio::signal::ctrl_c().await;
+        },
+    ));
+    progress.finish();
+    let outcome = outcome?;
+    output::rate(outcome.summary.steps, outcome.summary.duration, outcome.summary.vehicles, outcome.elapsed);
+    if outcome.malformed > 0 {
+        eprintln!("warning: {} malformed messages on the run's topics were ignored", outcome.malformed);
+    }
+    if let Some(recording) = &outcome.recording {
+        eprintln!("recording: {} ({} messages)", recording.path.display(), recording.messages);
+    }
+    output::summary(&outcome.summary, args.json)
+}

@@ -1,0 +1,133 @@
+//! `platoon node clock|vehicle|worker|recorder`: one node started by hand,
+//! e.g. on another machine, joining a run through Zenoh.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use platoon_model::run::RunSpec;
+use platoon_nodes::clock::ClockOptions;
+use platoon_nodes::vehicle::Ended;
+use platoon_nodes::{clock, recorder, spec, vehicle, worker};
+
+use super::bus::BusArgs;
+use crate::output;
+
+#[derive(clap::Args)]
+pub struct Args {
+    #[command(subcommand)]
+    node: Node,
+}
+
+#[derive(clap::Args, Clone)]
+struct Common {
+    /// Run id: the <run> of every key.
+    #[arg(long)]
+    run: String,
+    /// Zenoh mode: peer, client or router.
+    #[arg(long, default_value = "peer", value_parser = ["peer", "client", "router"])]
+    mode: String,
+    /// Seconds to wait for the clock to serve the run.
+    #[arg(long, default_value_t = 60.0)]
+    patience: f64,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+#[derive(clap::Subcommand)]
+enum Node {
+    /// The clock: serves the run and steps it (prints the summary at the end).
+    Clock {
+        /// Launch file.
+        file: PathBuf,
+        #[arg(long = "set", value_name = "KEY=VALUE")]
+        sets: Vec<String>,
+        /// Wait for a recorder before the first step.
+        #[arg(long)]
+        recorder: bool,
+        #[arg(long, default_value_t = 10.0)]
+        step_timeout: f64,
+        #[arg(long)]
+        json: bool,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// One vehicle.
+    Vehicle {
+        #[arg(long)]
+        id: u32,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// A share of the vehicles, as tasks on one session.
+    Worker {
+        /// Vehicles to host: `A-B` (inclusive) or one id.
+        #[arg(long)]
+        vehicles: String,
+        #[command(flatten)]
+        common: Common,
+    },
+    /// The recorder.
+    Recorder {
+        #[arg(long, value_name = "OUT.mcap")]
+        out: PathBuf,
+        #[command(flatten)]
+        common: Common,
+    },
+}
+
+pub fn main(args: Args) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    runtime.block_on(async {
+        match args.node {
+            Node::Clock { file, sets, recorder, step_timeout, json, common } => {
+                let (scenario, launch_file) = super::load_scenario(&file, &sets)?;
+                let spec = RunSpec::new(common.run.clone(), scenario, launch_file);
+                let session = common.bus.options(Some(common.mode.clone()))?.open().await?;
+                let options = ClockOptions {
+                    expect_recorder: recorder,
+                    startup_timeout: super::launch::timeout("patience", common.patience)?,
+                    step_timeout: super::launch::timeout("step-timeout", step_timeout)?,
+                };
+                let progress = output::Progress::new(spec.scenario.steps(), spec.scenario.dt, spec.roster.ring.vehicles);
+                let report = clock::run(&session, &spec, &options, |s| progress.set(s), async {
+                    let _ = tokio::signal::ctrl_c().await;
+                })
+                .await;
+                progress.finish();
+                let report = report?;
+                output::rate(report.summary.steps, report.summary.duration, report.summary.vehicles, report.elapsed);
+                output::summary(&report.summary, json)
+            }
+            Node::Vehicle { id, common } => {
+                let (session, spec) = join(&common).await?;
+                finish(vehicle::run(session, spec, id).await?)
+            }
+            Node::Worker { vehicles, common } => {
+                let ids = platoon_launch::parse_vehicles(&vehicles).map_err(crate::bad_input)?;
+                let (session, spec) = join(&common).await?;
+                finish(worker::run(session, spec, ids).await?)
+            }
+            Node::Recorder { out, common } => {
+                let (session, spec) = join(&common).await?;
+                let report = recorder::run(session, spec, &out).await?;
+                eprintln!("recording: {} ({} messages)", report.path.display(), report.messages);
+                finish(report.ended)
+            }
+        }
+    })
+}
+
+async fn join(common: &Common) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
+    let session = common.bus.options(Some(common.mode.clone()))?.open().await?;
+    let patience = super::launch::timeout("patience", common.patience)?;
+    let spec = spec::fetch(&session, &common.run, Duration::max(patience, Duration::from_millis(1))).await?;
+    Ok((session, Arc::new(spec)))
+}
+
+fn finish(ended: Ended) -> anyhow::Result<()> {
+    match ended {
+        Ended::Stopped => Ok(()),
+        Ended::Aborted(why) => anyhow::bail!("the run was aborted: {why}"),
+    }
+}
