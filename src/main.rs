@@ -26,6 +26,10 @@ enum Command {
     Launch(commands::launch::Args),
     /// Start one node by hand (clock, vehicle, worker or recorder).
     Node(commands::node::Args),
+    /// What a recording holds: channels, counts, time range, scenario, roster.
+    Info(commands::recording::InfoArgs),
+    /// The run's summary from its recording alone, per role and per vehicle.
+    Analyze(commands::recording::AnalyzeArgs),
     /// String stability of the laws (paper Table 4, Fig. 6).
     Stability(commands::stability::Args),
     /// Simulated composition against Eqs. 1-6 (paper Section 3.5, Table 1).
@@ -63,6 +67,8 @@ fn main() -> ExitCode {
         Command::Run(args) => commands::run::main(args),
         Command::Launch(args) => commands::launch::main(args),
         Command::Node(args) => commands::node::main(args),
+        Command::Info(args) => commands::recording::info(args),
+        Command::Analyze(args) => commands::recording::analyze_command(args),
         Command::Stability(args) => commands::stability::main(args),
         Command::Composition(args) => commands::composition::main(args),
     };

@@ -1,39 +1,15 @@
 //! End-to-end tests of `platoon run`, `stability` and `composition`: the real
 //! binary, its exit codes and its JSON.
 
-use std::process::{Command, Output};
+mod common;
 
+use common::{json, platoon, stderr, with_sets};
 use platoon_model::{engine, scenario::Scenario};
-
-fn platoon(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .output()
-        .expect("the binary runs")
-}
-
-fn json(output: &Output) -> serde_json::Value {
-    assert!(
-        output.status.success(),
-        "{}",
-        String::from_utf8_lossy(&output.stderr)
-    );
-    serde_json::from_slice(&output.stdout).expect("one JSON object")
-}
-
-fn stderr(output: &Output) -> String {
-    String::from_utf8_lossy(&output.stderr).into_owned()
-}
 
 #[test]
 fn run_json_has_the_contract_fields_and_equals_the_library() {
     let sets = ["strategy=BS-CS", "duration=300", "warmup=150", "density=40"];
-    let mut args = vec!["run", "launch/ring.toml", "--json"];
-    for set in &sets {
-        args.extend(["--set", set]);
-    }
-    let summary = json(&platoon(&args));
+    let summary = json(&platoon(&with_sets("run", &sets, &[])));
     for key in [
         "vehicles",
         "cavs",

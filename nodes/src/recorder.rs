@@ -30,6 +30,13 @@ pub struct RecorderReport {
     pub ended: Ended,
 }
 
+/// How long the recorder waits for states still in flight after Stop.
+const GRACE: std::time::Duration = std::time::Duration::from_secs(2);
+
+fn grace(period: std::time::Duration) -> tokio::time::Instant {
+    tokio::time::Instant::now() + period
+}
+
 enum Write {
     Message { topic: String, log_time: u64, payload: Vec<u8> },
 }
@@ -92,13 +99,36 @@ pub async fn run(session: Session, spec: std::sync::Arc<RunSpec>, path: &Path) -
         // The writer thread ends only when this sender drops.
         let _ = to_writer.send(Write::Message { topic, log_time, payload });
     };
-    let ended = loop {
-        let Some(event) = inbox.recv().await else {
-            break Ended::Aborted("the session closed".into());
+    // Stop can overtake the last states (they reach the clock and the
+    // recorder on different threads), so after Stop or Error the recorder
+    // keeps listening until every vehicle's last state is in, or a grace
+    // period ends.
+    let steps = spec.scenario.steps();
+    let mut ending: Option<(Ended, tokio::time::Instant)> = None;
+    loop {
+        if let Some((_, deadline)) = &ending {
+            let all_in = last_step.iter().all(|s| *s == Some(steps));
+            if all_in || tokio::time::Instant::now() >= *deadline {
+                break;
+            }
+        }
+        let event = match &ending {
+            None => inbox.recv().await,
+            Some((_, deadline)) => match tokio::time::timeout_at(*deadline, inbox.recv()).await {
+                Ok(event) => event,
+                Err(_) => break,
+            },
+        };
+        let Some(event) = event else {
+            ending.get_or_insert((Ended::Aborted("the session closed".into()), tokio::time::Instant::now()));
+            break;
         };
         let (key, payload) = match event {
             Event::Sample(key, payload) => (key, payload),
-            Event::ClockLeft => break Ended::Aborted("the clock left the run".into()),
+            Event::ClockLeft => {
+                ending.get_or_insert((Ended::Aborted("the clock left the run".into()), grace(GRACE)));
+                continue;
+            }
         };
         if key == ready_topic {
             continue;
@@ -113,8 +143,8 @@ pub async fn run(session: Session, spec: std::sync::Arc<RunSpec>, path: &Path) -
                 Ok(control) => {
                     write(key, spec.log_time(current_step), payload);
                     match control {
-                        Control::Stop => break Ended::Stopped,
-                        Control::Error { message } => break Ended::Aborted(message),
+                        Control::Stop => ending = Some((Ended::Stopped, grace(GRACE))),
+                        Control::Error { message } => ending = Some((Ended::Aborted(message), grace(GRACE / 10))),
                         _ => {}
                     }
                 }
@@ -150,7 +180,8 @@ pub async fn run(session: Session, spec: std::sync::Arc<RunSpec>, path: &Path) -
                 }
             }
         }
-    };
+    }
+    let ended = ending.map_or(Ended::Aborted("the session closed".into()), |(ended, _)| ended);
     drop(to_writer);
     let messages = writer_thread
         .join()

@@ -12,6 +12,7 @@
 //!   with schemas `platoon.VehicleState`, `platoon.Tick`, `platoon.Control`;
 //! - zstd-compressed chunks.
 
+pub mod analysis;
 pub mod reader;
 pub mod writer;
 

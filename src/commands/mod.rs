@@ -4,6 +4,7 @@ pub mod bus;
 pub mod composition;
 pub mod launch;
 pub mod node;
+pub mod recording;
 pub mod run;
 pub mod stability;
 

@@ -1,0 +1,118 @@
+//! The summary of a run from its recording alone (MODEL.md sections 6-7),
+//! fed through the same metrics in the same order as the run itself, so it
+//! equals the run's summary to the last digit.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use platoon_messages::{codec, VehicleState};
+use platoon_model::composition::Role;
+use platoon_model::engine::Summary;
+use platoon_model::metrics::{Figures, Metrics, Totals};
+use platoon_model::run::RunSpec;
+use platoon_model::Kinematics;
+use serde::Serialize;
+
+use crate::{Kind, RecordingError, RecordingReader};
+
+/// What a recording says about its run.
+#[derive(Debug, Clone, Serialize)]
+pub struct Analysis {
+    #[serde(flatten)]
+    pub summary: Summary,
+    /// Figures per role (roles without vehicles are left out).
+    pub per_role: BTreeMap<Role, Figures>,
+    /// Figures per vehicle, by id.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub per_vehicle: Vec<Figures>,
+    /// Steps with every vehicle's state (K + 1 for a complete run).
+    pub complete_steps: u64,
+    /// Why the analysis stops short of the scenario's end, if it does.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub warning: Option<String>,
+    #[serde(skip)]
+    pub spec: RunSpec,
+}
+
+/// Step-k states being gathered.
+struct Gathering {
+    states: Vec<Kinematics>,
+    count: usize,
+}
+
+/// Analyses a recording; `warmup` overrides the scenario's.
+pub fn analyze(path: &Path, warmup: Option<f64>, per_vehicle: bool) -> Result<Analysis, RecordingError> {
+    let mut reader = RecordingReader::open(path)?;
+    let spec = reader.spec().clone();
+    let mut scenario = spec.scenario.clone();
+    if let Some(w) = warmup {
+        scenario.warmup = w;
+    }
+    let n = spec.roster.ring.vehicles as usize;
+    let mut metrics = Metrics::new(spec.roster.ring(), scenario.warmup);
+    let mut pending: BTreeMap<u64, Gathering> = BTreeMap::new();
+    let mut next_step = 0u64;
+    let mut warning = None;
+    while let Some(message) = reader.next_message() {
+        let message = match message {
+            Ok(m) => m,
+            Err(e @ RecordingError::Truncated { .. }) => {
+                warning = Some(format!("{e}; analysed up to the last complete step"));
+                break;
+            }
+            Err(e) => return Err(e),
+        };
+        if message.kind != Kind::State {
+            continue;
+        }
+        let Ok(state) = codec::decode::<VehicleState>(&message.data) else {
+            continue;
+        };
+        if state.id as usize >= n || state.step < next_step {
+            continue;
+        }
+        let gathering = pending.entry(state.step).or_insert_with(|| Gathering {
+            states: vec![Kinematics::default(); n],
+            count: 0,
+        });
+        gathering.states[state.id as usize] = Kinematics { x: state.x, v: state.v, a: state.a };
+        gathering.count += 1;
+        while let Some(entry) = pending.first_entry() {
+            if *entry.key() != next_step || entry.get().count < n {
+                break;
+            }
+            metrics.observe(scenario.time(next_step), &entry.get().states);
+            entry.remove();
+            next_step += 1;
+        }
+    }
+    if warning.is_none() && next_step != scenario.steps() + 1 {
+        warning = Some(format!(
+            "the recording holds {} of the scenario's {} steps",
+            next_step.saturating_sub(1),
+            scenario.steps()
+        ));
+    }
+    let totals = metrics.per_vehicle();
+    let mut per_role = BTreeMap::new();
+    for role in Role::ALL {
+        let of_role: Vec<&Totals> = spec
+            .roster
+            .vehicles
+            .iter()
+            .filter(|v| v.role == role)
+            .map(|v| &totals[v.id as usize])
+            .collect();
+        if !of_role.is_empty() {
+            per_role.insert(role, Totals::combine(of_role).figures());
+        }
+    }
+    Ok(Analysis {
+        summary: Summary::new(&scenario, &spec.roster, totals),
+        per_role,
+        per_vehicle: if per_vehicle { totals.iter().map(Totals::figures).collect() } else { Vec::new() },
+        complete_steps: next_step,
+        warning,
+        spec,
+    })
+}

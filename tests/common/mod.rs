@@ -1,0 +1,53 @@
+//! Helpers shared by the end-to-end tests.
+#![allow(dead_code)]
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::process::{Command, Output};
+
+use platoon_messages::topics;
+use platoon_recordings::{Kind, RecordingReader};
+
+/// Runs the real `platoon` binary from the repository root.
+pub fn platoon(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .expect("the binary runs")
+}
+
+/// The command line `platoon <command> launch/ring.toml --json --set ...`.
+pub fn with_sets<'a>(command: &'a str, sets: &'a [&'a str], extra: &[&'a str]) -> Vec<&'a str> {
+    let mut args = vec![command, "launch/ring.toml", "--json"];
+    for set in sets {
+        args.extend(["--set", set]);
+    }
+    args.extend_from_slice(extra);
+    args
+}
+
+pub fn stderr(output: &Output) -> String {
+    String::from_utf8_lossy(&output.stderr).into_owned()
+}
+
+/// The JSON a successful command printed.
+pub fn json(output: &Output) -> serde_json::Value {
+    assert!(output.status.success(), "{}", stderr(output));
+    serde_json::from_slice(&output.stdout).expect("one JSON object")
+}
+
+/// Every state payload of a recording, by vehicle, in recorded order.
+pub fn state_payloads(path: &Path) -> BTreeMap<u32, Vec<Vec<u8>>> {
+    let mut reader = RecordingReader::open(path).expect("a readable recording");
+    let run = reader.spec().run.clone();
+    let mut states: BTreeMap<u32, Vec<Vec<u8>>> = BTreeMap::new();
+    while let Some(message) = reader.next_message() {
+        let message = message.expect("a complete recording");
+        if message.kind == Kind::State {
+            let id = topics::vehicle_of_state_key(&run, &message.topic).expect("a state topic");
+            states.entry(id).or_default().push(message.data);
+        }
+    }
+    states
+}

@@ -1,0 +1,205 @@
+//! End-to-end tests of distributed mode: the same scenario gives byte-identical
+//! states inline and on Zenoh in every hosting, runs stay apart, and a dying
+//! vehicle stops the run with a readable recording.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{json, platoon, state_payloads, stderr, with_sets};
+use platoon_model::composition::Role;
+use platoon_model::roster::Roster;
+use platoon_model::scenario::Scenario;
+
+fn temp() -> tempfile::TempDir {
+    tempfile::tempdir().expect("a temporary directory")
+}
+
+fn path_str(path: &Path) -> &str {
+    path.to_str().expect("a UTF-8 path")
+}
+
+/// A seed whose Markov traffic has a CS platoon across the ring seam.
+fn seam_seed(sets: &[&str]) -> u64 {
+    (1..1000)
+        .find(|&seed| {
+            let mut s = Scenario::from_launch_file(include_str!("../launch/ring.toml")).unwrap();
+            for set in sets {
+                s.assign(set).unwrap();
+            }
+            s.seed = seed;
+            let roster = Roster::build(&s);
+            let last = roster.vehicles.len() - 1;
+            roster.vehicles[0].role == Role::PV && roster.vehicles[1].role == Role::PV && roster.vehicles[last].role.is_cav()
+        })
+        .expect("some seed wraps a platoon")
+}
+
+/// Runs `sets` inline and launched in each hosting; every recording's state
+/// payloads and every summary must be identical.
+fn assert_modes_agree(sets: &[&str], hostings: &[&str]) {
+    let dir = temp();
+    let inline = dir.path().join("inline.mcap");
+    let expected = json(&platoon(&with_sets("run", sets, &["--record", path_str(&inline)])));
+    let expected_states = state_payloads(&inline);
+    let n = expected["vehicles"].as_u64().unwrap() as usize;
+    let steps = expected["steps"].as_u64().unwrap() as usize;
+    assert_eq!(expected_states.len(), n);
+    assert!(expected_states.values().all(|s| s.len() == steps + 1));
+    for hosting in hostings {
+        let recording = dir.path().join(format!("{}.mcap", hosting.replace(':', "-")));
+        let output = platoon(&with_sets(
+            "launch",
+            sets,
+            &["--hosting", hosting, "--record", path_str(&recording)],
+        ));
+        assert_eq!(json(&output), expected, "summary of {hosting} for {sets:?}");
+        assert!(state_payloads(&recording) == expected_states, "states of {hosting} differ for {sets:?}");
+    }
+}
+
+const SHORT: [&str; 2] = ["duration=8", "warmup=4"];
+
+#[test]
+fn bs_bs_is_bit_identical_in_every_mode() {
+    let sets = [SHORT[0], SHORT[1], "strategy=BS-BS", "vehicles=9", "penetration=0.7", "platoon_size=3"];
+    assert_modes_agree(&sets, &["tasks", "workers:2", "processes"]);
+}
+
+#[test]
+fn bs_cs_extended_vehicle_is_bit_identical() {
+    let sets = [SHORT[0], SHORT[1], "strategy=BS-CS", "vehicles=10", "penetration=0.8", "platoon_size=3"];
+    assert_modes_agree(&sets, &["tasks", "workers:2"]);
+}
+
+#[test]
+fn cs_platoon_across_the_seam_is_bit_identical() {
+    let base = ["strategy=VTG1-CS", "vehicles=10", "penetration=0.6", "platoon_intensity=0.5"];
+    let seed = format!("seed={}", seam_seed(&base));
+    let mut sets = vec![SHORT[0], SHORT[1], seed.as_str()];
+    sets.extend(base);
+    assert_modes_agree(&sets, &["tasks", "workers:2", "processes"]);
+}
+
+#[test]
+fn other_topology_is_bit_identical() {
+    let sets = [SHORT[0], SHORT[1], "strategy=CTG-CS", "vehicles=8", "topology.kind=bdl"];
+    assert_modes_agree(&sets, &["tasks", "workers:2"]);
+}
+
+#[test]
+fn two_runs_on_one_network_do_not_mix() {
+    // Run A listens on a loopback port; run B joins A's network through it.
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let a_sets = ["duration=30", "warmup=10", "vehicles=12", "strategy=CTG-CTG"];
+    let b_sets = ["duration=30", "warmup=10", "vehicles=12", "strategy=BS-BS"];
+    let spawn = |sets: &[&str], extra: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_platoon"))
+            .args(with_sets("launch", sets, extra))
+            .arg("--no-record")
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap()
+    };
+    let a = spawn(&a_sets, &["--run", "run-a", "--listen", &endpoint]);
+    std::thread::sleep(Duration::from_millis(300));
+    let b = spawn(&b_sets, &["--run", "run-b", "--connect", &endpoint]);
+    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    assert_eq!(json(&a), json(&platoon(&with_sets("run", &a_sets, &[]))));
+    assert_eq!(json(&b), json(&platoon(&with_sets("run", &b_sets, &[]))));
+}
+
+/// The pid of the `node vehicle --id <id>` process of `run`.
+fn vehicle_process(run: &str, id: u32) -> Option<u32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|entry| {
+        let pid: u32 = entry.file_name().to_str()?.parse().ok()?;
+        let cmdline = std::fs::read(entry.path().join("cmdline")).ok()?;
+        let args: Vec<String> = cmdline.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
+        let has = |pair: [&str; 2]| args.windows(2).any(|w| w[0] == pair[0] && w[1] == pair[1]);
+        (has(["--run", run]) && has(["--id", &id.to_string()])).then_some(pid)
+    })
+}
+
+#[test]
+fn a_killed_vehicle_stops_the_run_and_leaves_a_readable_recording() {
+    let dir = temp();
+    let recording: PathBuf = dir.path().join("killed.mcap");
+    let sets = ["duration=3600", "warmup=10", "vehicles=4"];
+    let child = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(with_sets("launch", &sets, &["--hosting", "processes", "--run", "kill-test", "--record", path_str(&recording)]))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait until the run is under way (the recording grows), then kill vehicle 2.
+    let started = Instant::now();
+    let pid = loop {
+        assert!(started.elapsed() < Duration::from_secs(60), "the run never started");
+        if let (Some(pid), Ok(meta)) = (vehicle_process("kill-test", 2), std::fs::metadata(&recording)) {
+            if meta.len() > 4096 {
+                break pid;
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap().success());
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let message = stderr(&output);
+    assert!(message.contains("vehicle 2 left the run at step"), "{message}");
+    // The recording is closed and readable; analysis reaches the last complete step.
+    let analysis = json(&platoon(&["analyze", path_str(&recording), "--json"]));
+    let complete = analysis["complete_steps"].as_u64().unwrap();
+    assert!(complete > 1 && complete < 36_001, "{analysis}");
+    assert!(analysis["warning"].as_str().unwrap().contains("holds"), "{analysis}");
+    let states = state_payloads(&recording);
+    assert!(states[&0].len() as u64 >= complete);
+}
+
+#[test]
+fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
+    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let sets = ["duration=120", "warmup=10", "vehicles=20"];
+    let child = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(with_sets("launch", &sets, &["--run", "garbage-test", "--listen", &endpoint, "--no-record"]))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    runtime.block_on(async {
+        let mut config = zenoh::Config::default();
+        config.insert_json5("mode", "\"client\"").unwrap();
+        config.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
+        config.insert_json5("scouting/multicast/enabled", "false").unwrap();
+        let started = Instant::now();
+        let session = loop {
+            match zenoh::open(config.clone()).await {
+                Ok(session) => break session,
+                Err(_) if started.elapsed() < Duration::from_secs(30) => {
+                    tokio::time::sleep(Duration::from_millis(100)).await
+                }
+                Err(e) => panic!("cannot join the run: {e}"),
+            }
+        };
+        // Wait for the lockstep, then send garbage on the run's topics.
+        let states = session.declare_subscriber("platoon/garbage-test/vehicle/3/state").await.unwrap();
+        states.recv_async().await.unwrap();
+        for key in ["platoon/garbage-test/vehicle/3/state", "platoon/garbage-test/clock", "platoon/garbage-test/ready"] {
+            session.put(key, vec![1u8, 2, 3]).await.unwrap();
+        }
+        session.close().await.unwrap();
+    });
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(json(&output), json(&platoon(&with_sets("run", &sets, &[]))));
+    assert!(stderr(&output).contains("malformed messages on the run's topics were ignored"), "{}", stderr(&output));
+}
