@@ -77,8 +77,9 @@ impl Progress {
 
     pub fn set(&self, step: u64) {
         self.bar.set_position(step);
-        if step % 100 == 0 {
-            self.bar.set_message(format!("t = {:.0} s", step as f64 * self.dt));
+        if step.is_multiple_of(100) {
+            self.bar
+                .set_message(format!("t = {:.0} s", step as f64 * self.dt));
         }
     }
 

@@ -32,7 +32,9 @@ fn seam_seed(sets: &[&str]) -> u64 {
             s.seed = seed;
             let roster = Roster::build(&s);
             let last = roster.vehicles.len() - 1;
-            roster.vehicles[0].role == Role::PV && roster.vehicles[1].role == Role::PV && roster.vehicles[last].role.is_cav()
+            roster.vehicles[0].role == Role::PV
+                && roster.vehicles[1].role == Role::PV
+                && roster.vehicles[last].role.is_cav()
         })
         .expect("some seed wraps a platoon")
 }
@@ -42,21 +44,30 @@ fn seam_seed(sets: &[&str]) -> u64 {
 fn assert_modes_agree(sets: &[&str], hostings: &[&str]) {
     let dir = temp();
     let inline = dir.path().join("inline.mcap");
-    let expected = json(&platoon(&with_sets("run", sets, &["--record", path_str(&inline)])));
+    let expected = json(&platoon(&with_sets(
+        "run",
+        sets,
+        &["--record", path_str(&inline)],
+    )));
     let expected_states = state_payloads(&inline);
     let n = expected["vehicles"].as_u64().unwrap() as usize;
     let steps = expected["steps"].as_u64().unwrap() as usize;
     assert_eq!(expected_states.len(), n);
     assert!(expected_states.values().all(|s| s.len() == steps + 1));
     for hosting in hostings {
-        let recording = dir.path().join(format!("{}.mcap", hosting.replace(':', "-")));
+        let recording = dir
+            .path()
+            .join(format!("{}.mcap", hosting.replace(':', "-")));
         let output = platoon(&with_sets(
             "launch",
             sets,
             &["--hosting", hosting, "--record", path_str(&recording)],
         ));
         assert_eq!(json(&output), expected, "summary of {hosting} for {sets:?}");
-        assert!(state_payloads(&recording) == expected_states, "states of {hosting} differ for {sets:?}");
+        assert!(
+            state_payloads(&recording) == expected_states,
+            "states of {hosting} differ for {sets:?}"
+        );
     }
 }
 
@@ -64,19 +75,38 @@ const SHORT: [&str; 2] = ["duration=8", "warmup=4"];
 
 #[test]
 fn bs_bs_is_bit_identical_in_every_mode() {
-    let sets = [SHORT[0], SHORT[1], "strategy=BS-BS", "vehicles=9", "penetration=0.7", "platoon_size=3"];
+    let sets = [
+        SHORT[0],
+        SHORT[1],
+        "strategy=BS-BS",
+        "vehicles=9",
+        "penetration=0.7",
+        "platoon_size=3",
+    ];
     assert_modes_agree(&sets, &["tasks", "workers:2", "processes"]);
 }
 
 #[test]
 fn bs_cs_extended_vehicle_is_bit_identical() {
-    let sets = [SHORT[0], SHORT[1], "strategy=BS-CS", "vehicles=10", "penetration=0.8", "platoon_size=3"];
+    let sets = [
+        SHORT[0],
+        SHORT[1],
+        "strategy=BS-CS",
+        "vehicles=10",
+        "penetration=0.8",
+        "platoon_size=3",
+    ];
     assert_modes_agree(&sets, &["tasks", "workers:2"]);
 }
 
 #[test]
 fn cs_platoon_across_the_seam_is_bit_identical() {
-    let base = ["strategy=VTG1-CS", "vehicles=10", "penetration=0.6", "platoon_intensity=0.5"];
+    let base = [
+        "strategy=VTG1-CS",
+        "vehicles=10",
+        "penetration=0.6",
+        "platoon_intensity=0.5",
+    ];
     let seed = format!("seed={}", seam_seed(&base));
     let mut sets = vec![SHORT[0], SHORT[1], seed.as_str()];
     sets.extend(base);
@@ -85,16 +115,31 @@ fn cs_platoon_across_the_seam_is_bit_identical() {
 
 #[test]
 fn other_topology_is_bit_identical() {
-    let sets = [SHORT[0], SHORT[1], "strategy=CTG-CS", "vehicles=8", "topology.kind=bdl"];
+    let sets = [
+        SHORT[0],
+        SHORT[1],
+        "strategy=CTG-CS",
+        "vehicles=8",
+        "topology.kind=bdl",
+    ];
     assert_modes_agree(&sets, &["tasks", "workers:2"]);
 }
 
 #[test]
 fn two_runs_on_one_network_do_not_mix() {
     // Run A listens on a loopback port; run B joins A's network through it.
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let a_sets = ["duration=30", "warmup=10", "vehicles=12", "strategy=CTG-CTG"];
+    let a_sets = [
+        "duration=30",
+        "warmup=10",
+        "vehicles=12",
+        "strategy=CTG-CTG",
+    ];
     let b_sets = ["duration=30", "warmup=10", "vehicles=12", "strategy=BS-BS"];
     let spawn = |sets: &[&str], extra: &[&str]| {
         Command::new(env!("CARGO_BIN_EXE_platoon"))
@@ -116,13 +161,19 @@ fn two_runs_on_one_network_do_not_mix() {
 
 /// The pid of the `node vehicle --id <id>` process of `run`.
 fn vehicle_process(run: &str, id: u32) -> Option<u32> {
-    std::fs::read_dir("/proc").ok()?.flatten().find_map(|entry| {
-        let pid: u32 = entry.file_name().to_str()?.parse().ok()?;
-        let cmdline = std::fs::read(entry.path().join("cmdline")).ok()?;
-        let args: Vec<String> = cmdline.split(|&b| b == 0).map(|a| String::from_utf8_lossy(a).into_owned()).collect();
-        let has = |pair: [&str; 2]| args.windows(2).any(|w| w[0] == pair[0] && w[1] == pair[1]);
-        (has(["--run", run]) && has(["--id", &id.to_string()])).then_some(pid)
-    })
+    std::fs::read_dir("/proc")
+        .ok()?
+        .flatten()
+        .find_map(|entry| {
+            let pid: u32 = entry.file_name().to_str()?.parse().ok()?;
+            let cmdline = std::fs::read(entry.path().join("cmdline")).ok()?;
+            let args: Vec<String> = cmdline
+                .split(|&b| b == 0)
+                .map(|a| String::from_utf8_lossy(a).into_owned())
+                .collect();
+            let has = |pair: [&str; 2]| args.windows(2).any(|w| w[0] == pair[0] && w[1] == pair[1]);
+            (has(["--run", run]) && has(["--id", &id.to_string()])).then_some(pid)
+        })
 }
 
 #[test]
@@ -131,7 +182,18 @@ fn a_killed_vehicle_stops_the_run_and_leaves_a_readable_recording() {
     let recording: PathBuf = dir.path().join("killed.mcap");
     let sets = ["duration=3600", "warmup=10", "vehicles=4"];
     let child = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(with_sets("launch", &sets, &["--hosting", "processes", "--run", "kill-test", "--record", path_str(&recording)]))
+        .args(with_sets(
+            "launch",
+            &sets,
+            &[
+                "--hosting",
+                "processes",
+                "--run",
+                "kill-test",
+                "--record",
+                path_str(&recording),
+            ],
+        ))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -140,8 +202,14 @@ fn a_killed_vehicle_stops_the_run_and_leaves_a_readable_recording() {
     // Wait until the run is under way (the recording grows), then kill vehicle 2.
     let started = Instant::now();
     let pid = loop {
-        assert!(started.elapsed() < Duration::from_secs(60), "the run never started");
-        if let (Some(pid), Ok(meta)) = (vehicle_process("kill-test", 2), std::fs::metadata(&recording)) {
+        assert!(
+            started.elapsed() < Duration::from_secs(60),
+            "the run never started"
+        );
+        if let (Some(pid), Ok(meta)) = (
+            vehicle_process("kill-test", 2),
+            std::fs::metadata(&recording),
+        ) {
             if meta.len() > 4096 {
                 break pid;
             }
@@ -149,38 +217,70 @@ fn a_killed_vehicle_stops_the_run_and_leaves_a_readable_recording() {
         std::thread::sleep(Duration::from_millis(100));
     };
     std::thread::sleep(Duration::from_millis(500));
-    assert!(Command::new("kill").args(["-9", &pid.to_string()]).status().unwrap().success());
+    assert!(Command::new("kill")
+        .args(["-9", &pid.to_string()])
+        .status()
+        .unwrap()
+        .success());
     let output = child.wait_with_output().unwrap();
     assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
     let message = stderr(&output);
-    assert!(message.contains("vehicle 2 left the run at step"), "{message}");
+    assert!(
+        message.contains("vehicle 2 left the run at step"),
+        "{message}"
+    );
     // The recording is closed and readable; analysis reaches the last complete step.
     let analysis = json(&platoon(&["analyze", path_str(&recording), "--json"]));
     let complete = analysis["complete_steps"].as_u64().unwrap();
     assert!(complete > 1 && complete < 36_001, "{analysis}");
-    assert!(analysis["warning"].as_str().unwrap().contains("holds"), "{analysis}");
+    assert!(
+        analysis["warning"].as_str().unwrap().contains("holds"),
+        "{analysis}"
+    );
     let states = state_payloads(&recording);
     assert!(states[&0].len() as u64 >= complete);
 }
 
 #[test]
 fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
     let sets = ["duration=120", "warmup=10", "vehicles=20"];
     let child = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(with_sets("launch", &sets, &["--run", "garbage-test", "--listen", &endpoint, "--no-record"]))
+        .args(with_sets(
+            "launch",
+            &sets,
+            &[
+                "--run",
+                "garbage-test",
+                "--listen",
+                &endpoint,
+                "--no-record",
+            ],
+        ))
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    let runtime = tokio::runtime::Builder::new_multi_thread().worker_threads(2).enable_all().build().unwrap();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(2)
+        .enable_all()
+        .build()
+        .unwrap();
     runtime.block_on(async {
         let mut config = zenoh::Config::default();
         config.insert_json5("mode", "\"client\"").unwrap();
-        config.insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]")).unwrap();
-        config.insert_json5("scouting/multicast/enabled", "false").unwrap();
+        config
+            .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+            .unwrap();
+        config
+            .insert_json5("scouting/multicast/enabled", "false")
+            .unwrap();
         let started = Instant::now();
         let session = loop {
             match zenoh::open(config.clone()).await {
@@ -192,14 +292,25 @@ fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
             }
         };
         // Wait for the lockstep, then send garbage on the run's topics.
-        let states = session.declare_subscriber("platoon/garbage-test/vehicle/3/state").await.unwrap();
+        let states = session
+            .declare_subscriber("platoon/garbage-test/vehicle/3/state")
+            .await
+            .unwrap();
         states.recv_async().await.unwrap();
-        for key in ["platoon/garbage-test/vehicle/3/state", "platoon/garbage-test/clock", "platoon/garbage-test/ready"] {
+        for key in [
+            "platoon/garbage-test/vehicle/3/state",
+            "platoon/garbage-test/clock",
+            "platoon/garbage-test/ready",
+        ] {
             session.put(key, vec![1u8, 2, 3]).await.unwrap();
         }
         session.close().await.unwrap();
     });
     let output = child.wait_with_output().unwrap();
     assert_eq!(json(&output), json(&platoon(&with_sets("run", &sets, &[]))));
-    assert!(stderr(&output).contains("malformed messages on the run's topics were ignored"), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("malformed messages on the run's topics were ignored"),
+        "{}",
+        stderr(&output)
+    );
 }

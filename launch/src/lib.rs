@@ -73,7 +73,8 @@ pub struct Outcome {
 
 /// A free TCP port on the loopback interface.
 fn free_port() -> anyhow::Result<u16> {
-    let listener = std::net::TcpListener::bind("127.0.0.1:0").context("finding a free loopback port")?;
+    let listener =
+        std::net::TcpListener::bind("127.0.0.1:0").context("finding a free loopback port")?;
     Ok(listener.local_addr()?.port())
 }
 
@@ -108,19 +109,33 @@ pub async fn launch(
     match (options.hosting, &endpoint) {
         (Hosting::Tasks, _) => {
             for id in 0..n {
-                vehicles.push(tokio::spawn(vehicle::run(session.clone(), spec.clone(), id)));
+                vehicles.push(tokio::spawn(vehicle::run(
+                    session.clone(),
+                    spec.clone(),
+                    id,
+                )));
             }
         }
         (Hosting::Workers(k), Some(endpoint)) => {
             for w in 0..k.min(n) {
                 let ids = worker::share(n, w, k.min(n));
                 let range = format!("{}-{}", ids[0], ids[ids.len() - 1]);
-                children.push(spawn_node(options, &spec.run, endpoint, &["worker", "--vehicles", &range])?);
+                children.push(spawn_node(
+                    options,
+                    &spec.run,
+                    endpoint,
+                    &["worker", "--vehicles", &range],
+                )?);
             }
         }
         (Hosting::Processes, Some(endpoint)) => {
             for id in 0..n {
-                children.push(spawn_node(options, &spec.run, endpoint, &["vehicle", "--id", &id.to_string()])?);
+                children.push(spawn_node(
+                    options,
+                    &spec.run,
+                    endpoint,
+                    &["vehicle", "--id", &id.to_string()],
+                )?);
             }
         }
         _ => unreachable!("non-task hosting has an endpoint"),
@@ -141,19 +156,36 @@ pub async fn launch(
         }
     }
     for mut child in children {
-        if tokio::time::timeout(Duration::from_secs(5), child.wait()).await.is_err() {
+        if tokio::time::timeout(Duration::from_secs(5), child.wait())
+            .await
+            .is_err()
+        {
             let _ = child.kill().await;
         }
     }
     let _ = session.close().await;
     let report = report.map_err(|e| match &recording {
-        Some(r) => e.context(format!("run {} failed (recording closed: {})", spec.run, r.path.display())),
+        Some(r) => e.context(format!(
+            "run {} failed (recording closed: {})",
+            spec.run,
+            r.path.display()
+        )),
         None => e.context(format!("run {} failed", spec.run)),
     })?;
-    Ok(Outcome { summary: report.summary, elapsed: report.elapsed, recording, malformed: report.malformed })
+    Ok(Outcome {
+        summary: report.summary,
+        elapsed: report.elapsed,
+        recording,
+        malformed: report.malformed,
+    })
 }
 
-fn spawn_node(options: &LaunchOptions, run: &str, endpoint: &str, args: &[&str]) -> anyhow::Result<Child> {
+fn spawn_node(
+    options: &LaunchOptions,
+    run: &str,
+    endpoint: &str,
+    args: &[&str],
+) -> anyhow::Result<Child> {
     let mut command = Command::new(&options.executable);
     command
         .arg("node")
@@ -162,15 +194,23 @@ fn spawn_node(options: &LaunchOptions, run: &str, endpoint: &str, args: &[&str])
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .kill_on_drop(true);
-    let child = command
-        .spawn()
-        .with_context(|| format!("starting {} node {}", options.executable.display(), args.join(" ")))?;
+    let child = command.spawn().with_context(|| {
+        format!(
+            "starting {} node {}",
+            options.executable.display(),
+            args.join(" ")
+        )
+    })?;
     Ok(child)
 }
 
 /// Parses a vehicle range `A-B` (inclusive) or a single id.
 pub fn parse_vehicles(text: &str) -> anyhow::Result<Vec<u32>> {
-    let parse = |s: &str| s.trim().parse::<u32>().with_context(|| format!("`{s}` is not a vehicle id"));
+    let parse = |s: &str| {
+        s.trim()
+            .parse::<u32>()
+            .with_context(|| format!("`{s}` is not a vehicle id"))
+    };
     let ids = match text.split_once('-') {
         Some((a, b)) => (parse(a)?..=parse(b)?).collect::<Vec<_>>(),
         None => vec![parse(text)?],

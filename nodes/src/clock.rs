@@ -72,19 +72,29 @@ pub async fn run(
     let run = spec.run.as_str();
     let _roster = crate::spec::serve(session, spec).await?;
     let (events, mut inbox) = mpsc::unbounded_channel();
-    let _states = forward(session, topics::all_vehicle_states(run), events.clone(), |key, payload| {
-        Some(match codec::decode::<VehicleState>(payload) {
-            Ok(state) => Event::State(state),
-            Err(e) => Event::Malformed(format!("{key}: {e}")),
-        })
-    })
+    let _states = forward(
+        session,
+        topics::all_vehicle_states(run),
+        events.clone(),
+        |key, payload| {
+            Some(match codec::decode::<VehicleState>(payload) {
+                Ok(state) => Event::State(state),
+                Err(e) => Event::Malformed(format!("{key}: {e}")),
+            })
+        },
+    )
     .await?;
-    let _ready = forward(session, topics::ready(run), events.clone(), |key, payload| {
-        Some(match codec::decode::<Ready>(payload) {
-            Ok(ready) => Event::Ready(ready.node),
-            Err(e) => Event::Malformed(format!("{key}: {e}")),
-        })
-    })
+    let _ready = forward(
+        session,
+        topics::ready(run),
+        events.clone(),
+        |key, payload| {
+            Some(match codec::decode::<Ready>(payload) {
+                Ok(ready) => Event::Ready(ready.node),
+                Err(e) => Event::Malformed(format!("{key}: {e}")),
+            })
+        },
+    )
     .await?;
     let prefix = topics::alive(run, "");
     let _presence = {
@@ -94,7 +104,12 @@ pub async fn run(
             .declare_subscriber(topics::alive_all(run))
             .callback(move |sample| {
                 if sample.kind() == SampleKind::Delete {
-                    let node = sample.key_expr().as_str().strip_prefix(&prefix).unwrap_or("?").to_string();
+                    let node = sample
+                        .key_expr()
+                        .as_str()
+                        .strip_prefix(&prefix)
+                        .unwrap_or("?")
+                        .to_string();
                     let _ = events.send(Event::Left(node));
                 }
             })
@@ -102,7 +117,11 @@ pub async fn run(
             .map_err(zerr)?
     };
     drop(events);
-    let _token = session.liveliness().declare_token(topics::alive(run, "clock")).await.map_err(zerr)?;
+    let _token = session
+        .liveliness()
+        .declare_token(topics::alive(run, "clock"))
+        .await
+        .map_err(zerr)?;
     let ticks = lockstep_publisher(session, topics::clock(run)).await?;
     let control = lockstep_publisher(session, topics::control(run)).await?;
 
@@ -176,7 +195,10 @@ pub async fn run(
     .await;
     match outcome {
         Ok(started) => {
-            control.put(codec::encode(&Control::Stop)).await.map_err(zerr)?;
+            control
+                .put(codec::encode(&Control::Stop))
+                .await
+                .map_err(zerr)?;
             Ok(ClockReport {
                 summary: Summary::new(&spec.scenario, &spec.roster, metrics.per_vehicle()),
                 elapsed: started.elapsed(),
@@ -185,7 +207,9 @@ pub async fn run(
         }
         Err(error) => {
             let message = format!("{error:#}");
-            let _ = control.put(codec::encode(&Control::Error { message })).await;
+            let _ = control
+                .put(codec::encode(&Control::Error { message }))
+                .await;
             Err(error)
         }
     }
@@ -201,7 +225,12 @@ struct Lockstep {
 
 impl Lockstep {
     fn new(n: usize) -> Lockstep {
-        Lockstep { step: 0, states: vec![Kinematics::default(); n], have: vec![false; n], count: 0 }
+        Lockstep {
+            step: 0,
+            states: vec![Kinematics::default(); n],
+            have: vec![false; n],
+            count: 0,
+        }
     }
 
     /// Starts collecting the next step.
@@ -215,7 +244,11 @@ impl Lockstep {
         let i = s.id as usize;
         if s.step == step && step == self.step && i < self.have.len() && !self.have[i] {
             self.have[i] = true;
-            self.states[i] = Kinematics { x: s.x, v: s.v, a: s.a };
+            self.states[i] = Kinematics {
+                x: s.x,
+                v: s.v,
+                a: s.a,
+            };
             self.count += 1;
         }
     }
@@ -225,6 +258,9 @@ impl Lockstep {
     }
 
     fn missing(&self) -> Vec<usize> {
-        (0..self.have.len()).filter(|&i| !self.have[i]).take(10).collect()
+        (0..self.have.len())
+            .filter(|&i| !self.have[i])
+            .take(10)
+            .collect()
     }
 }

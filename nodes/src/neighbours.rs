@@ -53,7 +53,11 @@ impl Neighbours {
 
     /// The neighbours whose step-`step` state is missing.
     pub fn missing(&self, step: u64) -> Vec<u32> {
-        self.ids.iter().copied().filter(|&id| self.get(id, step).is_none()).collect()
+        self.ids
+            .iter()
+            .copied()
+            .filter(|&id| self.get(id, step).is_none())
+            .collect()
     }
 }
 

@@ -37,27 +37,49 @@ fn grace(period: std::time::Duration) -> tokio::time::Instant {
     tokio::time::Instant::now() + period
 }
 
-enum Write {
-    Message { topic: String, log_time: u64, payload: Vec<u8> },
+/// A message for the writer thread: channel index (vehicles 0..N, then the
+/// clock, then control), log time, payload.
+type Write = (usize, u64, Vec<u8>);
+
+/// Which of the run's topics a sample came on, parsed once in the callback.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Topic {
+    State(u32),
+    Clock,
+    Control,
+    Other,
 }
 
 enum Event {
-    Sample(String, Vec<u8>),
+    Sample(Topic, Vec<u8>),
     ClockLeft,
 }
 
 /// Records run `spec` into `path` until the run ends.
-pub async fn run(session: Session, spec: std::sync::Arc<RunSpec>, path: &Path) -> anyhow::Result<RecorderReport> {
+pub async fn run(
+    session: Session,
+    spec: std::sync::Arc<RunSpec>,
+    path: &Path,
+) -> anyhow::Result<RecorderReport> {
     let run = spec.run.as_str();
-    let writer = RecordingWriter::create(path, &spec)?;
+    let n = spec.roster.ring.vehicles as usize;
+    let mut writer = RecordingWriter::create(path, &spec)?;
+    // Channels in a fixed order: vehicles, clock, control.
+    let mut channels = Vec::with_capacity(n + 2);
+    for id in 0..n as u32 {
+        channels.push(writer.channel(&topics::vehicle_state(run, id))?);
+    }
+    channels.push(writer.channel(&topics::clock(run))?);
+    channels.push(writer.channel(&topics::control(run))?);
+    let (clock_channel, control_channel) = (n, n + 1);
     let (to_writer, writes) = std_mpsc::channel::<Write>();
     let writer_thread = std::thread::Builder::new()
         .name("recorder-writer".into())
         .spawn(move || -> anyhow::Result<u64> {
             let mut writer = writer;
             let mut written = 0u64;
-            for Write::Message { topic, log_time, payload } in writes {
-                writer.write(&topic, log_time, &payload)?;
+            for (channel, log_time, payload) in writes {
+                writer.write_to(channels[channel], log_time, &payload)?;
                 written += 1;
             }
             writer.finish()?;
@@ -66,9 +88,25 @@ pub async fn run(session: Session, spec: std::sync::Arc<RunSpec>, path: &Path) -
         .context("starting the recorder's writer thread")?;
 
     let (events, mut inbox) = mpsc::unbounded_channel();
-    let _all = forward(&session, topics::run_all(run), events.clone(), |key, payload| {
-        Some(Event::Sample(key.to_string(), payload.to_vec()))
-    })
+    let (run_id, clock_key, control_key) =
+        (spec.run.clone(), topics::clock(run), topics::control(run));
+    let _all = forward(
+        &session,
+        topics::run_all(run),
+        events.clone(),
+        move |key, payload| {
+            let topic = if let Some(id) = topics::vehicle_of_state_key(&run_id, key) {
+                Topic::State(id)
+            } else if key == clock_key {
+                Topic::Clock
+            } else if key == control_key {
+                Topic::Control
+            } else {
+                Topic::Other
+            };
+            (topic != Topic::Other).then(|| Event::Sample(topic, payload.to_vec()))
+        },
+    )
     .await?;
     let _clock_watch = {
         let events = events.clone();
@@ -85,19 +123,19 @@ pub async fn run(session: Session, spec: std::sync::Arc<RunSpec>, path: &Path) -
     };
     drop(events);
     let ready = lockstep_publisher(&session, topics::ready(run)).await?;
-    let _token = session.liveliness().declare_token(topics::alive(run, RECORDER_NODE)).await.map_err(zerr)?;
+    let _token = session
+        .liveliness()
+        .declare_token(topics::alive(run, RECORDER_NODE))
+        .await
+        .map_err(zerr)?;
 
-    let n = spec.roster.ring.vehicles as usize;
     let mut last_step: Vec<Option<u64>> = vec![None; n];
     let mut step_zero = 0usize;
     let mut current_step = 0u64;
     let mut malformed = 0u64;
-    let ready_topic = topics::ready(run);
-    let control_topic = topics::control(run);
-    let clock_topic = topics::clock(run);
-    let write = |topic: String, log_time: u64, payload: Vec<u8>| {
+    let write = |channel: usize, log_time: u64, payload: Vec<u8>| {
         // The writer thread ends only when this sender drops.
-        let _ = to_writer.send(Write::Message { topic, log_time, payload });
+        let _ = to_writer.send((channel, log_time, payload));
     };
     // Stop can overtake the last states (they reach the clock and the
     // recorder on different threads), so after Stop or Error the recorder
@@ -120,50 +158,58 @@ pub async fn run(session: Session, spec: std::sync::Arc<RunSpec>, path: &Path) -
             },
         };
         let Some(event) = event else {
-            ending.get_or_insert((Ended::Aborted("the session closed".into()), tokio::time::Instant::now()));
+            ending.get_or_insert((
+                Ended::Aborted("the session closed".into()),
+                tokio::time::Instant::now(),
+            ));
             break;
         };
-        let (key, payload) = match event {
-            Event::Sample(key, payload) => (key, payload),
+        let (topic, payload) = match event {
+            Event::Sample(topic, payload) => (topic, payload),
             Event::ClockLeft => {
-                ending.get_or_insert((Ended::Aborted("the clock left the run".into()), grace(GRACE)));
+                ending.get_or_insert((
+                    Ended::Aborted("the clock left the run".into()),
+                    grace(GRACE),
+                ));
                 continue;
             }
         };
-        if key == ready_topic {
-            continue;
-        }
-        if key == control_topic {
-            match codec::decode::<Control>(&payload) {
+        match topic {
+            Topic::Control => match codec::decode::<Control>(&payload) {
                 Ok(Control::Hello) => {
                     if step_zero == n {
-                        ready.put(codec::encode(&Ready { node: RECORDER_NODE.into() })).await.map_err(zerr)?;
+                        ready
+                            .put(codec::encode(&Ready {
+                                node: RECORDER_NODE.into(),
+                            }))
+                            .await
+                            .map_err(zerr)?;
                     }
                 }
                 Ok(control) => {
-                    write(key, spec.log_time(current_step), payload);
+                    write(control_channel, spec.log_time(current_step), payload);
                     match control {
                         Control::Stop => ending = Some((Ended::Stopped, grace(GRACE))),
-                        Control::Error { message } => ending = Some((Ended::Aborted(message), grace(GRACE / 10))),
+                        Control::Error { message } => {
+                            ending = Some((Ended::Aborted(message), grace(GRACE / 10)))
+                        }
                         _ => {}
                     }
                 }
                 Err(e) => {
                     malformed += 1;
-                    tracing::warn!("recorder ignored a malformed message on {key}: {e}");
+                    tracing::warn!("recorder ignored a malformed control message: {e}");
                 }
-            }
-        } else if key == clock_topic {
-            match codec::decode::<Tick>(&payload) {
-                Ok(tick) => write(key, spec.log_time(tick.step), payload),
+            },
+            Topic::Clock => match codec::decode::<Tick>(&payload) {
+                Ok(tick) => write(clock_channel, spec.log_time(tick.step), payload),
                 Err(e) => {
                     malformed += 1;
-                    tracing::warn!("recorder ignored a malformed message on {key}: {e}");
+                    tracing::warn!("recorder ignored a malformed tick: {e}");
                 }
-            }
-        } else if topics::vehicle_of_state_key(run, &key).is_some() {
-            match codec::decode::<VehicleState>(&payload) {
-                Ok(state) if (state.id as usize) < n => {
+            },
+            Topic::State(id) => match codec::decode::<VehicleState>(&payload) {
+                Ok(state) if state.id == id && (id as usize) < n => {
                     let last = &mut last_step[state.id as usize];
                     if last.is_none_or(|l| state.step > l) {
                         if last.is_none() {
@@ -171,20 +217,28 @@ pub async fn run(session: Session, spec: std::sync::Arc<RunSpec>, path: &Path) -
                         }
                         *last = Some(state.step);
                         current_step = current_step.max(state.step);
-                        write(key, spec.log_time(state.step), payload);
+                        write(id as usize, spec.log_time(state.step), payload);
                     }
                 }
                 Ok(_) | Err(_) => {
                     malformed += 1;
-                    tracing::warn!("recorder ignored a malformed state on {key}");
+                    tracing::warn!("recorder ignored a malformed state of vehicle {id}");
                 }
-            }
+            },
+            Topic::Other => {}
         }
     }
-    let ended = ending.map_or(Ended::Aborted("the session closed".into()), |(ended, _)| ended);
+    let ended = ending.map_or(Ended::Aborted("the session closed".into()), |(ended, _)| {
+        ended
+    });
     drop(to_writer);
     let messages = writer_thread
         .join()
         .map_err(|_| anyhow::anyhow!("the recorder's writer thread panicked"))??;
-    Ok(RecorderReport { path: path.to_path_buf(), messages, malformed, ended })
+    Ok(RecorderReport {
+        path: path.to_path_buf(),
+        messages,
+        malformed,
+        ended,
+    })
 }

@@ -66,10 +66,19 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
     let (events, mut inbox) = mpsc::unbounded_channel();
     let mut subscriptions = Vec::new();
     for &j in &entry.reads {
-        subscriptions.push(forward(&session, topics::vehicle_state(run, j), events.clone(), decode_event).await?);
+        subscriptions.push(
+            forward(
+                &session,
+                topics::vehicle_state(run, j),
+                events.clone(),
+                decode_event,
+            )
+            .await?,
+        );
     }
     subscriptions.push(forward(&session, topics::clock(run), events.clone(), decode_event).await?);
-    subscriptions.push(forward(&session, topics::control(run), events.clone(), decode_event).await?);
+    subscriptions
+        .push(forward(&session, topics::control(run), events.clone(), decode_event).await?);
     let clock_watch = {
         let events = events.clone();
         session
@@ -86,7 +95,9 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
     drop(events);
     let publisher = lockstep_publisher(&session, topics::vehicle_state(run, id)).await?;
     let ready = lockstep_publisher(&session, topics::ready(run)).await?;
-    let ready_message = codec::encode(&Ready { node: vehicle_node(id) });
+    let ready_message = codec::encode(&Ready {
+        node: vehicle_node(id),
+    });
     let _token = session
         .liveliness()
         .declare_token(topics::alive(run, &vehicle_node(id)))
@@ -104,11 +115,22 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
         };
         match event {
             Event::State(s) => {
-                neighbours.insert(s.id, s.step, Kinematics { x: s.x, v: s.v, a: s.a });
+                neighbours.insert(
+                    s.id,
+                    s.step,
+                    Kinematics {
+                        x: s.x,
+                        v: s.v,
+                        a: s.a,
+                    },
+                );
             }
             Event::Tick(t) => tick = Some(t.step),
             Event::Control(Control::Hello) if step == 0 => {
-                publisher.put(codec::encode(&spec.state_message(id, 0, own))).await.map_err(zerr)?;
+                publisher
+                    .put(codec::encode(&spec.state_message(id, 0, own)))
+                    .await
+                    .map_err(zerr)?;
                 if neighbours.complete(0) {
                     ready.put(ready_message.clone()).await.map_err(zerr)?;
                 }
@@ -118,10 +140,16 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
             Event::Control(Control::Error { message }) => break Ended::Aborted(message),
             // The clock's token may vanish before its Stop arrives.
             Event::ClockLeft if step == spec.scenario.steps() => break Ended::Stopped,
-            Event::ClockLeft => break Ended::Aborted(format!("the clock left the run at step {step}")),
+            Event::ClockLeft => {
+                break Ended::Aborted(format!("the clock left the run at step {step}"))
+            }
             Event::Malformed(what) => {
                 malformed += 1;
-                tracing::warn!(vehicle = id, malformed, "ignored a malformed message: {what}");
+                tracing::warn!(
+                    vehicle = id,
+                    malformed,
+                    "ignored a malformed message: {what}"
+                );
             }
         }
         if tick == Some(step) && neighbours.complete(step) {
@@ -134,7 +162,10 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
             });
             step += 1;
             tick = None;
-            publisher.put(codec::encode(&spec.state_message(id, step, own))).await.map_err(zerr)?;
+            publisher
+                .put(codec::encode(&spec.state_message(id, step, own)))
+                .await
+                .map_err(zerr)?;
         }
     };
     drop(subscriptions);

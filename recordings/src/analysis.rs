@@ -41,7 +41,11 @@ struct Gathering {
 }
 
 /// Analyses a recording; `warmup` overrides the scenario's.
-pub fn analyze(path: &Path, warmup: Option<f64>, per_vehicle: bool) -> Result<Analysis, RecordingError> {
+pub fn analyze(
+    path: &Path,
+    warmup: Option<f64>,
+    per_vehicle: bool,
+) -> Result<Analysis, RecordingError> {
     let mut reader = RecordingReader::open(path)?;
     let spec = reader.spec().clone();
     let mut scenario = spec.scenario.clone();
@@ -75,7 +79,11 @@ pub fn analyze(path: &Path, warmup: Option<f64>, per_vehicle: bool) -> Result<An
             states: vec![Kinematics::default(); n],
             count: 0,
         });
-        gathering.states[state.id as usize] = Kinematics { x: state.x, v: state.v, a: state.a };
+        gathering.states[state.id as usize] = Kinematics {
+            x: state.x,
+            v: state.v,
+            a: state.a,
+        };
         gathering.count += 1;
         while let Some(entry) = pending.first_entry() {
             if *entry.key() != next_step || entry.get().count < n {
@@ -110,7 +118,11 @@ pub fn analyze(path: &Path, warmup: Option<f64>, per_vehicle: bool) -> Result<An
     Ok(Analysis {
         summary: Summary::new(&scenario, &spec.roster, totals),
         per_role,
-        per_vehicle: if per_vehicle { totals.iter().map(Totals::figures).collect() } else { Vec::new() },
+        per_vehicle: if per_vehicle {
+            totals.iter().map(Totals::figures).collect()
+        } else {
+            Vec::new()
+        },
         complete_steps: next_step,
         warning,
         spec,

@@ -35,7 +35,9 @@ pub enum RecordingError {
     },
     #[error("{path}: no `platoon` metadata (scenario and roster): not a platoon recording")]
     MissingScenario { path: String },
-    #[error("{path}: recording format version {found} is newer than this program's {FORMAT_VERSION}")]
+    #[error(
+        "{path}: recording format version {found} is newer than this program's {FORMAT_VERSION}"
+    )]
     NewerFormat { path: String, found: String },
     #[error("{path}: unknown message schema `{schema}` on channel {topic}")]
     UnknownSchema {

@@ -50,13 +50,22 @@ impl RecordingReader {
     /// Opens `path` and reads up to the run's metadata.
     pub fn open(path: &Path) -> Result<RecordingReader, RecordingError> {
         let name = path.display().to_string();
-        let mut file = File::open(path).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
+        let mut file = File::open(path).map_err(|source| RecordingError::Io {
+            path: name.clone(),
+            source,
+        })?;
         let mut magic = [0u8; 8];
-        let read = file.read(&mut magic).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
+        let read = file.read(&mut magic).map_err(|source| RecordingError::Io {
+            path: name.clone(),
+            source,
+        })?;
         if read < 8 || magic != mcap::MAGIC {
             return Err(RecordingError::NotMcap { path: name });
         }
-        let file = File::open(path).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
+        let file = File::open(path).map_err(|source| RecordingError::Io {
+            path: name.clone(),
+            source,
+        })?;
         let mut recording = RecordingReader {
             file: BufReader::with_capacity(1 << 20, file),
             reader: LinearReader::new_with_options(
@@ -136,7 +145,10 @@ impl RecordingReader {
                     let n = self
                         .file
                         .read(buffer)
-                        .map_err(|source| RecordingError::Io { path: state.path.clone(), source })?;
+                        .map_err(|source| RecordingError::Io {
+                            path: state.path.clone(),
+                            source,
+                        })?;
                     self.reader.notify_read(n);
                 }
                 LinearReadEvent::Record { opcode, data } => {
@@ -144,8 +156,11 @@ impl RecordingReader {
                         self.done = true;
                         return Ok(None);
                     }
-                    let record = parse_record(opcode, data)
-                        .map_err(|source| RecordingError::Mcap { path: state.path.clone(), source })?;
+                    let record =
+                        parse_record(opcode, data).map_err(|source| RecordingError::Mcap {
+                            path: state.path.clone(),
+                            source,
+                        })?;
                     return state.handle(record);
                 }
             }
@@ -154,26 +169,48 @@ impl RecordingReader {
 }
 
 impl State {
-
     fn handle(&mut self, record: Record<'_>) -> Result<Option<RecordedMessage>, RecordingError> {
         match record {
             Record::Schema { header, .. } => {
                 self.schemas.insert(header.id, header.name);
             }
             Record::Channel(channel) => {
-                let schema = self.schemas.get(&channel.schema_id).cloned().unwrap_or_default();
-                let kind = Kind::of_schema(&schema).ok_or_else(|| RecordingError::UnknownSchema {
-                    path: self.path.clone(),
-                    topic: channel.topic.clone(),
-                    schema: schema.clone(),
-                })?;
-                self.channels.insert(channel.id, Channel { topic: channel.topic, kind });
+                if self.spec.is_none() {
+                    // Platoon recordings carry their metadata before any channel.
+                    return Err(RecordingError::MissingScenario {
+                        path: self.path.clone(),
+                    });
+                }
+                let schema = self
+                    .schemas
+                    .get(&channel.schema_id)
+                    .cloned()
+                    .unwrap_or_default();
+                let kind =
+                    Kind::of_schema(&schema).ok_or_else(|| RecordingError::UnknownSchema {
+                        path: self.path.clone(),
+                        topic: channel.topic.clone(),
+                        schema: schema.clone(),
+                    })?;
+                self.channels.insert(
+                    channel.id,
+                    Channel {
+                        topic: channel.topic,
+                        kind,
+                    },
+                );
             }
             Record::Message { header, data } => {
-                let channel = self.channels.get(&header.channel_id).ok_or_else(|| RecordingError::Mcap {
-                    path: self.path.clone(),
-                    source: mcap::McapError::UnknownChannel(header.sequence, header.channel_id),
-                })?;
+                let channel =
+                    self.channels
+                        .get(&header.channel_id)
+                        .ok_or_else(|| RecordingError::Mcap {
+                            path: self.path.clone(),
+                            source: mcap::McapError::UnknownChannel(
+                                header.sequence,
+                                header.channel_id,
+                            ),
+                        })?;
                 self.messages += 1;
                 return Ok(Some(RecordedMessage {
                     topic: channel.topic.clone(),
@@ -195,32 +232,50 @@ impl State {
         Ok(None)
     }
 
-    fn parse_spec(&self, map: &std::collections::BTreeMap<String, String>) -> Result<RunSpec, RecordingError> {
-        let bad = |detail: String| RecordingError::BadMetadata { path: self.path.clone(), detail };
-        let version = map.get("format_version").ok_or_else(|| bad("no format_version".into()))?;
+    fn parse_spec(
+        &self,
+        map: &std::collections::BTreeMap<String, String>,
+    ) -> Result<RunSpec, RecordingError> {
+        let bad = |detail: String| RecordingError::BadMetadata {
+            path: self.path.clone(),
+            detail,
+        };
+        let version = map
+            .get("format_version")
+            .ok_or_else(|| bad("no format_version".into()))?;
         match version.parse::<u32>() {
             Ok(v) if v <= FORMAT_VERSION => {}
             _ => {
-                return Err(RecordingError::NewerFormat { path: self.path.clone(), found: version.clone() });
+                return Err(RecordingError::NewerFormat {
+                    path: self.path.clone(),
+                    found: version.clone(),
+                });
             }
         }
         let field = |key: &str| map.get(key).ok_or_else(|| bad(format!("no `{key}`")));
         Ok(RunSpec {
             run: field("run")?.clone(),
-            scenario: serde_json::from_str(field("scenario")?).map_err(|e| bad(format!("scenario: {e}")))?,
-            roster: serde_json::from_str(field("roster")?).map_err(|e| bad(format!("roster: {e}")))?,
+            scenario: serde_json::from_str(field("scenario")?)
+                .map_err(|e| bad(format!("scenario: {e}")))?,
+            roster: serde_json::from_str(field("roster")?)
+                .map_err(|e| bad(format!("roster: {e}")))?,
             launch_file: String::new(),
         })
     }
 
     fn classify(&self, error: mcap::McapError) -> RecordingError {
         match error {
-            mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc => RecordingError::Truncated {
+            mcap::McapError::UnexpectedEof | mcap::McapError::UnexpectedEoc => {
+                RecordingError::Truncated {
+                    path: self.path.clone(),
+                    messages: self.messages,
+                    detail: error.to_string(),
+                }
+            }
+            source => RecordingError::Mcap {
                 path: self.path.clone(),
-                messages: self.messages,
-                detail: error.to_string(),
+                source,
             },
-            source => RecordingError::Mcap { path: self.path.clone(), source },
         }
     }
 }

@@ -26,10 +26,19 @@ impl RecordingWriter {
     pub fn create(path: &Path, spec: &RunSpec) -> Result<RecordingWriter, RecordingError> {
         let name = path.display().to_string();
         if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
+            std::fs::create_dir_all(parent).map_err(|source| RecordingError::Io {
+                path: name.clone(),
+                source,
+            })?;
         }
-        let file = File::create(path).map_err(|source| RecordingError::Io { path: name.clone(), source })?;
-        let mcap = |source| RecordingError::Mcap { path: name.clone(), source };
+        let file = File::create(path).map_err(|source| RecordingError::Io {
+            path: name.clone(),
+            source,
+        })?;
+        let mcap = |source| RecordingError::Mcap {
+            path: name.clone(),
+            source,
+        };
         let mut writer = WriteOptions::new()
             .compression(Some(Compression::Zstd))
             .compression_threads(0)
@@ -40,10 +49,19 @@ impl RecordingWriter {
         let mut metadata = BTreeMap::new();
         metadata.insert("format_version".to_string(), FORMAT_VERSION.to_string());
         metadata.insert("run".to_string(), spec.run.clone());
-        metadata.insert("scenario".to_string(), serde_json::to_string(&spec.scenario).expect("serialisable"));
-        metadata.insert("roster".to_string(), serde_json::to_string(&spec.roster).expect("serialisable"));
+        metadata.insert(
+            "scenario".to_string(),
+            serde_json::to_string(&spec.scenario).expect("serialisable"),
+        );
+        metadata.insert(
+            "roster".to_string(),
+            serde_json::to_string(&spec.roster).expect("serialisable"),
+        );
         writer
-            .write_metadata(&Metadata { name: "platoon".into(), metadata })
+            .write_metadata(&Metadata {
+                name: "platoon".into(),
+                metadata,
+            })
             .map_err(mcap)?;
         writer
             .attach(&Attachment {
@@ -64,29 +82,64 @@ impl RecordingWriter {
     }
 
     /// Writes one message of `topic` at `log_time` (ns of simulated time).
-    pub fn write(&mut self, topic: &str, log_time: u64, payload: &[u8]) -> Result<(), RecordingError> {
-        let channel = match self.channels.get(topic) {
-            Some(&id) => id,
-            None => self.add_channel(topic)?,
-        };
+    pub fn write(
+        &mut self,
+        topic: &str,
+        log_time: u64,
+        payload: &[u8],
+    ) -> Result<(), RecordingError> {
+        let channel = self.channel(topic)?;
+        self.write_to(channel, log_time, payload)
+    }
+
+    /// The channel id of `topic`, added on first use.
+    pub fn channel(&mut self, topic: &str) -> Result<u16, RecordingError> {
+        match self.channels.get(topic) {
+            Some(&id) => Ok(id),
+            None => self.add_channel(topic),
+        }
+    }
+
+    /// Writes one message to a channel from [`channel`](Self::channel).
+    pub fn write_to(
+        &mut self,
+        channel: u16,
+        log_time: u64,
+        payload: &[u8],
+    ) -> Result<(), RecordingError> {
         self.sequence = self.sequence.wrapping_add(1);
         self.writer
             .write_to_known_channel(
-                &MessageHeader { channel_id: channel, sequence: self.sequence, log_time, publish_time: log_time },
+                &MessageHeader {
+                    channel_id: channel,
+                    sequence: self.sequence,
+                    log_time,
+                    publish_time: log_time,
+                },
                 payload,
             )
-            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
+            .map_err(|source| RecordingError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
     }
 
     fn add_channel(&mut self, topic: &str) -> Result<u16, RecordingError> {
-        let mcap = |source| RecordingError::Mcap { path: self.path.clone(), source };
+        let mcap = |source| RecordingError::Mcap {
+            path: self.path.clone(),
+            source,
+        };
         let schema = match Kind::of_topic(topic) {
             Some(kind) => match self.schemas.get(kind.schema_name()) {
                 Some(&id) => id,
                 None => {
                     let id = self
                         .writer
-                        .add_schema(kind.schema_name(), "platoon-layout", kind.layout().as_bytes())
+                        .add_schema(
+                            kind.schema_name(),
+                            "platoon-layout",
+                            kind.layout().as_bytes(),
+                        )
                         .map_err(mcap)?;
                     self.schemas.insert(kind.schema_name(), id);
                     id
@@ -94,16 +147,20 @@ impl RecordingWriter {
             },
             None => 0,
         };
-        let id = self.writer.add_channel(schema, topic, "bincode", &BTreeMap::new()).map_err(mcap)?;
+        let id = self
+            .writer
+            .add_channel(schema, topic, "bincode", &BTreeMap::new())
+            .map_err(mcap)?;
         self.channels.insert(topic.to_string(), id);
         Ok(id)
     }
 
     /// Makes everything written so far durable (closes the current chunk).
     pub fn flush(&mut self) -> Result<(), RecordingError> {
-        self.writer
-            .flush()
-            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
+        self.writer.flush().map_err(|source| RecordingError::Mcap {
+            path: self.path.clone(),
+            source,
+        })
     }
 
     /// Writes the summary and closes the file.
@@ -111,6 +168,9 @@ impl RecordingWriter {
         self.writer
             .finish()
             .map(|_| ())
-            .map_err(|source| RecordingError::Mcap { path: self.path.clone(), source })
+            .map_err(|source| RecordingError::Mcap {
+                path: self.path.clone(),
+                source,
+            })
     }
 }

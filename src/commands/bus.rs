@@ -21,7 +21,10 @@ impl BusArgs {
     pub fn options(&self, mode: Option<String>) -> anyhow::Result<BusOptions> {
         if let Some(path) = &self.zenoh_config {
             if !path.is_file() {
-                return Err(crate::bad_input(format!("cannot read Zenoh configuration {}", path.display())));
+                return Err(crate::bad_input(format!(
+                    "cannot read Zenoh configuration {}",
+                    path.display()
+                )));
             }
         }
         Ok(BusOptions {

@@ -53,7 +53,13 @@ pub fn default_run_id(name: &str) -> String {
         .unwrap_or(0);
     let name: String = name
         .chars()
-        .map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' })
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
         .collect();
     format!("{name}-{millis}")
 }
@@ -62,19 +68,29 @@ pub fn timeout(key: &str, seconds: f64) -> anyhow::Result<Duration> {
     Duration::try_from_secs_f64(seconds)
         .ok()
         .filter(|d| !d.is_zero())
-        .ok_or_else(|| crate::bad_input(format!("--{key} {seconds} is invalid: expected seconds > 0")))
+        .ok_or_else(|| {
+            crate::bad_input(format!(
+                "--{key} {seconds} is invalid: expected seconds > 0"
+            ))
+        })
 }
 
 pub fn main(args: Args) -> anyhow::Result<()> {
     let (scenario, launch_file) = super::load_scenario(&args.file, &args.sets)?;
-    let run = args.run.clone().unwrap_or_else(|| default_run_id(&scenario.name));
+    let run = args
+        .run
+        .clone()
+        .unwrap_or_else(|| default_run_id(&scenario.name));
     if !topics::is_valid_run_id(&run) {
         return Err(crate::bad_input(format!(
             "--run `{run}` is invalid: expected letters, digits, '-', '_' or '.'"
         )));
     }
-    let record = (!args.no_record)
-        .then(|| args.record.clone().unwrap_or_else(|| PathBuf::from(format!("recordings/{}-{run}.mcap", scenario.name))));
+    let record = (!args.no_record).then(|| {
+        args.record
+            .clone()
+            .unwrap_or_else(|| PathBuf::from(format!("recordings/{}-{run}.mcap", scenario.name)))
+    });
     let options = LaunchOptions {
         hosting: args.hosting,
         record,
@@ -87,8 +103,14 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         executable: std::env::current_exe()?,
     };
     let spec = Arc::new(RunSpec::new(run, scenario, launch_file));
-    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-    let progress = output::Progress::new(spec.scenario.steps(), spec.scenario.dt, spec.roster.ring.vehicles);
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    let progress = output::Progress::new(
+        spec.scenario.steps(),
+        spec.scenario.dt,
+        spec.roster.ring.vehicles,
+    );
     let outcome = runtime.block_on(platoon_launch::launch(
         spec.clone(),
         &options,
@@ -99,12 +121,24 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     ));
     progress.finish();
     let outcome = outcome?;
-    output::rate(outcome.summary.steps, outcome.summary.duration, outcome.summary.vehicles, outcome.elapsed);
+    output::rate(
+        outcome.summary.steps,
+        outcome.summary.duration,
+        outcome.summary.vehicles,
+        outcome.elapsed,
+    );
     if outcome.malformed > 0 {
-        eprintln!("warning: {} malformed messages on the run's topics were ignored", outcome.malformed);
+        eprintln!(
+            "warning: {} malformed messages on the run's topics were ignored",
+            outcome.malformed
+        );
     }
     if let Some(recording) = &outcome.recording {
-        eprintln!("recording: {} ({} messages)", recording.path.display(), recording.messages);
+        eprintln!(
+            "recording: {} ({} messages)",
+            recording.path.display(),
+            recording.messages
+        );
     }
     output::summary(&outcome.summary, args.json)
 }

@@ -77,26 +77,48 @@ enum Node {
 }
 
 pub fn main(args: Args) -> anyhow::Result<()> {
-    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
     runtime.block_on(async {
         match args.node {
-            Node::Clock { file, sets, recorder, step_timeout, json, common } => {
+            Node::Clock {
+                file,
+                sets,
+                recorder,
+                step_timeout,
+                json,
+                common,
+            } => {
                 let (scenario, launch_file) = super::load_scenario(&file, &sets)?;
                 let spec = RunSpec::new(common.run.clone(), scenario, launch_file);
-                let session = common.bus.options(Some(common.mode.clone()))?.open().await?;
+                let session = common
+                    .bus
+                    .options(Some(common.mode.clone()))?
+                    .open()
+                    .await?;
                 let options = ClockOptions {
                     expect_recorder: recorder,
                     startup_timeout: super::launch::timeout("patience", common.patience)?,
                     step_timeout: super::launch::timeout("step-timeout", step_timeout)?,
                 };
-                let progress = output::Progress::new(spec.scenario.steps(), spec.scenario.dt, spec.roster.ring.vehicles);
+                let progress = output::Progress::new(
+                    spec.scenario.steps(),
+                    spec.scenario.dt,
+                    spec.roster.ring.vehicles,
+                );
                 let report = clock::run(&session, &spec, &options, |s| progress.set(s), async {
                     let _ = tokio::signal::ctrl_c().await;
                 })
                 .await;
                 progress.finish();
                 let report = report?;
-                output::rate(report.summary.steps, report.summary.duration, report.summary.vehicles, report.elapsed);
+                output::rate(
+                    report.summary.steps,
+                    report.summary.duration,
+                    report.summary.vehicles,
+                    report.elapsed,
+                );
                 output::summary(&report.summary, json)
             }
             Node::Vehicle { id, common } => {
@@ -111,7 +133,11 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             Node::Recorder { out, common } => {
                 let (session, spec) = join(&common).await?;
                 let report = recorder::run(session, spec, &out).await?;
-                eprintln!("recording: {} ({} messages)", report.path.display(), report.messages);
+                eprintln!(
+                    "recording: {} ({} messages)",
+                    report.path.display(),
+                    report.messages
+                );
                 finish(report.ended)
             }
         }
@@ -119,9 +145,18 @@ pub fn main(args: Args) -> anyhow::Result<()> {
 }
 
 async fn join(common: &Common) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
-    let session = common.bus.options(Some(common.mode.clone()))?.open().await?;
+    let session = common
+        .bus
+        .options(Some(common.mode.clone()))?
+        .open()
+        .await?;
     let patience = super::launch::timeout("patience", common.patience)?;
-    let spec = spec::fetch(&session, &common.run, Duration::max(patience, Duration::from_millis(1))).await?;
+    let spec = spec::fetch(
+        &session,
+        &common.run,
+        Duration::max(patience, Duration::from_millis(1)),
+    )
+    .await?;
     Ok((session, Arc::new(spec)))
 }
 

@@ -39,29 +39,57 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
             }
         }
     }
-    let size = std::fs::metadata(&args.recording).map(|m| m.len()).unwrap_or(0);
+    let size = std::fs::metadata(&args.recording)
+        .map(|m| m.len())
+        .unwrap_or(0);
     let total: u64 = topics.values().map(|t| t.0).sum();
-    let (start, end) = topics.values().fold((u64::MAX, 0), |(s, e), t| (s.min(t.1), e.max(t.2)));
+    let (start, end) = topics
+        .values()
+        .fold((u64::MAX, 0), |(s, e), t| (s.min(t.1), e.max(t.2)));
     let s = &spec.scenario;
     let r = spec.roster.roles();
-    println!("file         {} ({size} bytes, zstd chunks)", args.recording.display());
+    println!(
+        "file         {} ({size} bytes, zstd chunks)",
+        args.recording.display()
+    );
     println!("run          {}", spec.run);
-    println!("scenario     {} ({} s, dt {} s, warmup {} s)", s.name, s.duration, s.dt, s.warmup);
+    println!(
+        "scenario     {} ({} s, dt {} s, warmup {} s)",
+        s.name, s.duration, s.dt, s.warmup
+    );
     println!(
         "traffic      {} vehicles on {} m, p = {}, S = {}, O = {}",
-        spec.roster.ring.vehicles, s.ring_length, s.penetration, s.platoon_size, s.platoon_intensity
+        spec.roster.ring.vehicles,
+        s.ring_length,
+        s.penetration,
+        s.platoon_size,
+        s.platoon_intensity
     );
-    println!("strategy     {}  (topology {})", spec.roster.strategy, spec.roster.topology);
-    println!("roles        HV {}, LV1 {}, LV2 {}, PV {}", r.hv, r.lv1, r.lv2, r.pv);
+    println!(
+        "strategy     {}  (topology {})",
+        spec.roster.strategy, spec.roster.topology
+    );
+    println!(
+        "roles        HV {}, LV1 {}, LV2 {}, PV {}",
+        r.hv, r.lv1, r.lv2, r.pv
+    );
     if total > 0 {
-        println!("messages     {total} from t = {} s to {} s", start as f64 / 1e9, end as f64 / 1e9);
+        println!(
+            "messages     {total} from t = {} s to {} s",
+            start as f64 / 1e9,
+            end as f64 / 1e9
+        );
     } else {
         println!("messages     0");
     }
     println!("channels     {}", topics.len());
     let shown = 8;
     for (topic, (count, first, last)) in topics.iter().take(shown) {
-        println!("  {topic:<40} {count:>8} msgs  {:.1}..{:.1} s", *first as f64 / 1e9, *last as f64 / 1e9);
+        println!(
+            "  {topic:<40} {count:>8} msgs  {:.1}..{:.1} s",
+            *first as f64 / 1e9,
+            *last as f64 / 1e9
+        );
     }
     if topics.len() > shown {
         println!("  ... and {} more channels", topics.len() - shown);
@@ -90,10 +118,13 @@ pub struct AnalyzeArgs {
 pub fn analyze_command(args: AnalyzeArgs) -> anyhow::Result<()> {
     if let Some(w) = args.warmup {
         if !(w.is_finite() && w >= 0.0) {
-            return Err(crate::bad_input(format!("--warmup {w} is invalid: expected seconds >= 0")));
+            return Err(crate::bad_input(format!(
+                "--warmup {w} is invalid: expected seconds >= 0"
+            )));
         }
     }
-    let analysis = analyze(&args.recording, args.warmup, args.per_vehicle).map_err(recording_error)?;
+    let analysis =
+        analyze(&args.recording, args.warmup, args.per_vehicle).map_err(recording_error)?;
     if let Some(warning) = &analysis.warning {
         eprintln!("warning: {warning}");
     }
@@ -102,20 +133,42 @@ pub fn analyze_command(args: AnalyzeArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     output::summary(&analysis.summary, false)?;
-    println!("\n{:<5} {:>10} {:>12} {:>12} {:>10} {:>9}", "role", "speed m/s", "fuel g/km", "CO2 g/km", "collisions", "min gap");
+    println!(
+        "\n{:<5} {:>10} {:>12} {:>12} {:>10} {:>9}",
+        "role", "speed m/s", "fuel g/km", "CO2 g/km", "collisions", "min gap"
+    );
     let fmt = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.2}"));
     for (role, f) in &analysis.per_role {
         println!(
             "{:<5} {:>10.3} {:>12} {:>12} {:>10} {:>9.3}",
-            role.name(), f.mean_speed, fmt(f.fuel_g_per_km), fmt(f.co2_g_per_km), f.collisions, f.min_gap
+            role.name(),
+            f.mean_speed,
+            fmt(f.fuel_g_per_km),
+            fmt(f.co2_g_per_km),
+            f.collisions,
+            f.min_gap
         );
     }
     if args.per_vehicle {
-        println!("\n{:>4} {:<5} {:>10} {:>12} {:>10} {:>9}", "id", "role", "speed m/s", "fuel g/km", "collisions", "min gap");
-        for (vehicle, f) in analysis.spec.roster.vehicles.iter().zip(&analysis.per_vehicle) {
+        println!(
+            "\n{:>4} {:<5} {:>10} {:>12} {:>10} {:>9}",
+            "id", "role", "speed m/s", "fuel g/km", "collisions", "min gap"
+        );
+        for (vehicle, f) in analysis
+            .spec
+            .roster
+            .vehicles
+            .iter()
+            .zip(&analysis.per_vehicle)
+        {
             println!(
                 "{:>4} {:<5} {:>10.3} {:>12} {:>10} {:>9.3}",
-                vehicle.id, vehicle.role.name(), f.mean_speed, fmt(f.fuel_g_per_km), f.collisions, f.min_gap
+                vehicle.id,
+                vehicle.role.name(),
+                f.mean_speed,
+                fmt(f.fuel_g_per_km),
+                f.collisions,
+                f.min_gap
             );
         }
     }

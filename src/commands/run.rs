@@ -30,14 +30,22 @@ pub struct Args {
 
 pub fn main(args: Args) -> anyhow::Result<()> {
     let (scenario, launch_file) = super::load_scenario(&args.file, &args.sets)?;
-    let run = args.run.clone().unwrap_or_else(|| super::launch::default_run_id(&scenario.name));
+    let run = args
+        .run
+        .clone()
+        .unwrap_or_else(|| super::launch::default_run_id(&scenario.name));
     let spec = RunSpec::new(run, scenario, launch_file);
     let started = Instant::now();
     let summary = match &args.record {
         None => engine::run_observed(&spec.scenario, &spec.roster, |_, _| {}),
         Some(path) => record(&spec, path)?,
     };
-    output::rate(summary.steps, summary.duration, summary.vehicles, started.elapsed());
+    output::rate(
+        summary.steps,
+        summary.duration,
+        summary.vehicles,
+        started.elapsed(),
+    );
     if let Some(path) = &args.record {
         eprintln!("recording: {}", path.display());
     }
@@ -48,7 +56,9 @@ pub fn main(args: Args) -> anyhow::Result<()> {
 fn record(spec: &RunSpec, path: &std::path::Path) -> anyhow::Result<engine::Summary> {
     let run = spec.run.as_str();
     let mut writer = RecordingWriter::create(path, spec)?;
-    let state_topics: Vec<String> = (0..spec.roster.ring.vehicles).map(|i| topics::vehicle_state(run, i)).collect();
+    let state_topics: Vec<String> = (0..spec.roster.ring.vehicles)
+        .map(|i| topics::vehicle_state(run, i))
+        .collect();
     let (clock, control) = (topics::clock(run), topics::control(run));
     let steps = spec.scenario.steps();
     writer.write(&control, 0, &codec::encode(&Control::Start { steps }))?;
@@ -62,10 +72,21 @@ fn record(spec: &RunSpec, path: &std::path::Path) -> anyhow::Result<engine::Summ
             .iter()
             .enumerate()
             .try_for_each(|(i, s)| {
-                writer.write(&state_topics[i], time, &codec::encode(&spec.state_message(i as u32, k, *s)))
+                writer.write(
+                    &state_topics[i],
+                    time,
+                    &codec::encode(&spec.state_message(i as u32, k, *s)),
+                )
             })
             .and_then(|_| match k < steps {
-                true => writer.write(&clock, time, &codec::encode(&Tick { step: k, t: spec.scenario.time(k) })),
+                true => writer.write(
+                    &clock,
+                    time,
+                    &codec::encode(&Tick {
+                        step: k,
+                        t: spec.scenario.time(k),
+                    }),
+                ),
                 false => Ok(()),
             });
         failure = result.err();
@@ -73,7 +94,11 @@ fn record(spec: &RunSpec, path: &std::path::Path) -> anyhow::Result<engine::Summ
     if let Some(error) = failure {
         return Err(error.into());
     }
-    writer.write(&control, spec.log_time(steps), &codec::encode(&Control::Stop))?;
+    writer.write(
+        &control,
+        spec.log_time(steps),
+        &codec::encode(&Control::Stop),
+    )?;
     writer.finish()?;
     Ok(summary)
 }

@@ -22,7 +22,11 @@ pub struct RunSpec {
 }
 
 impl RunSpec {
-    pub fn new(run: impl Into<String>, scenario: Scenario, launch_file: impl Into<String>) -> RunSpec {
+    pub fn new(
+        run: impl Into<String>,
+        scenario: Scenario,
+        launch_file: impl Into<String>,
+    ) -> RunSpec {
         let roster = Roster::build(&scenario);
         RunSpec {
             run: run.into(),
