@@ -30,6 +30,12 @@ enum Command {
     Info(commands::recording::InfoArgs),
     /// The run's summary from its recording alone, per role and per vehicle.
     Analyze(commands::recording::AnalyzeArgs),
+    /// Run a grid of scenarios on every core; results CSV and figures.
+    Sweep(commands::sweep::Args),
+    /// Figures of a recording: time-space diagram, speed or gap over time.
+    Plot(commands::recording::PlotArgs),
+    /// Export a recording as CSV or as an MCAP of JSON messages (Foxglove).
+    Export(commands::recording::ExportArgs),
     /// String stability of the laws (paper Table 4, Fig. 6).
     Stability(commands::stability::Args),
     /// Simulated composition against Eqs. 1-6 (paper Section 3.5, Table 1).
@@ -69,6 +75,9 @@ fn main() -> ExitCode {
         Command::Node(args) => commands::node::main(args),
         Command::Info(args) => commands::recording::info(args),
         Command::Analyze(args) => commands::recording::analyze_command(args),
+        Command::Sweep(args) => commands::sweep::main(args),
+        Command::Plot(args) => commands::recording::plot(args),
+        Command::Export(args) => commands::recording::export(args),
         Command::Stability(args) => commands::stability::main(args),
         Command::Composition(args) => commands::composition::main(args),
     };

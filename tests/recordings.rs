@@ -158,3 +158,120 @@ fn a_truncated_recording_is_analysed_up_to_its_last_complete_step() {
     let steps = analysis["complete_steps"].as_u64().unwrap();
     assert!(steps > 100 && steps < 6001, "{steps}");
 }
+
+#[test]
+fn export_and_plot_a_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("r.mcap");
+    let sets = ["duration=20", "warmup=10", "vehicles=6"];
+    json(&platoon(&with_sets(
+        "run",
+        &sets,
+        &["--record", path_str(&recording)],
+    )));
+    // CSV: a row per vehicle and step, gaps from the ring.
+    let csv = dir.path().join("r.csv");
+    let output = platoon(&[
+        "export",
+        path_str(&recording),
+        "--format",
+        "csv",
+        "--out",
+        path_str(&csv),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let text = std::fs::read_to_string(&csv).unwrap();
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines[0], "step,t,id,role,x,v,a,gap");
+    assert_eq!(lines.len(), 1 + 6 * 201);
+    // Step 0: x_0 = 5/6 * 1000, at rest, gap 1000/6 - 5.
+    let first: Vec<&str> = lines[1].split(',').collect();
+    assert_eq!(&first[..4], &["0", "0", "0", "HV"]);
+    assert_eq!(first[4].parse::<f64>().unwrap(), 5.0 * 1000.0 / 6.0);
+    assert!((first[7].parse::<f64>().unwrap() - (1000.0 / 6.0 - 5.0)).abs() < 1e-9);
+    assert!(lines[6].contains(",PV,"));
+    // JSON MCAP: JSON messages with jsonschema schemas, the same count.
+    let foxglove = dir.path().join("r.json.mcap");
+    let output = platoon(&[
+        "export",
+        path_str(&recording),
+        "--format",
+        "json-mcap",
+        "--out",
+        path_str(&foxglove),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains(&format!("{} JSON messages", 6 * 201 + 200 + 2)),
+        "{}",
+        stderr(&output)
+    );
+    let bytes = std::fs::read(&foxglove).unwrap();
+    let summary = mcap::Summary::read(&bytes).unwrap().unwrap();
+    assert!(summary.schemas.values().all(|s| s.encoding == "jsonschema"));
+    assert!(summary
+        .channels
+        .values()
+        .all(|c| c.message_encoding == "json"));
+    // Figures, PNG and SVG.
+    for (kind, name) in [
+        ("space-time", "st.png"),
+        ("speed", "speed.svg"),
+        ("gap", "gap.png"),
+    ] {
+        let out = dir.path().join(name);
+        let output = platoon(&[
+            "plot",
+            path_str(&recording),
+            "--kind",
+            kind,
+            "--out",
+            path_str(&out),
+        ]);
+        assert!(output.status.success(), "{}", stderr(&output));
+        assert!(std::fs::metadata(&out).unwrap().len() > 2000, "{name}");
+    }
+    let output = platoon(&[
+        "plot",
+        path_str(&recording),
+        "--out",
+        path_str(&dir.path().join("x.jpg")),
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+}
+
+#[test]
+fn python_mcap_reads_a_recording_with_the_documented_layout() {
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("py.mcap");
+    json(&platoon(&with_sets(
+        "run",
+        &["duration=5", "warmup=1", "vehicles=4"],
+        &["--record", path_str(&recording)],
+    )));
+    let script = r#"
+import struct, sys
+from mcap.reader import make_reader
+states = 0
+with open(sys.argv[1], "rb") as f:
+    reader = make_reader(f)
+    for schema, channel, message in reader.iter_messages(log_time_order=False):
+        if schema.name == "platoon.VehicleState":
+            i, step, t, x, v, a = struct.unpack("<IQdddd", message.data)
+            assert channel.topic.endswith(f"/vehicle/{i}/state")
+            assert message.log_time == round(t * 1e9)
+            states += 1
+    meta = {m.name: m.metadata for m in reader.iter_metadata()}
+print(states, "platoon" in meta, meta["platoon"]["format_version"])
+"#;
+    let output = std::process::Command::new("python3")
+        .args(["-c", script, path_str(&recording)])
+        .output()
+        .unwrap();
+    assert!(
+        output.status.success(),
+        "{}",
+        String::from_utf8_lossy(&output.stderr)
+    );
+    assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "204 True 1");
+}

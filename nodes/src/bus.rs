@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Context;
 use tokio::sync::mpsc::UnboundedSender;
 use zenoh::qos::CongestionControl;
-use zenoh::sample::Sample;
+use zenoh::sample::{Sample, SampleKind};
 use zenoh::{Config, Session};
 
 /// Converts a Zenoh error (a boxed error that `?` cannot convert).
@@ -99,6 +99,26 @@ pub async fn forward<E: Send + 'static>(
             if let Some(event) = map(sample.key_expr().as_str(), &payload) {
                 // A closed channel means the node is done: nothing to deliver.
                 let _ = events.send(event);
+            }
+        })
+        .await
+        .map_err(zerr)
+}
+
+/// Watches liveliness tokens under `key` and forwards, through `map`, the
+/// key of each token that disappears (a node that left or died).
+pub async fn on_departure<E: Send + 'static>(
+    session: &Session,
+    key: String,
+    events: UnboundedSender<E>,
+    map: impl Fn(&str) -> E + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    session
+        .liveliness()
+        .declare_subscriber(key)
+        .callback(move |sample: Sample| {
+            if sample.kind() == SampleKind::Delete {
+                let _ = events.send(map(sample.key_expr().as_str()));
             }
         })
         .await

@@ -15,10 +15,9 @@ use platoon_model::metrics::Metrics;
 use platoon_model::run::RunSpec;
 use platoon_model::Kinematics;
 use tokio::sync::mpsc;
-use zenoh::sample::SampleKind;
 use zenoh::Session;
 
-use crate::bus::{forward, lockstep_publisher, zerr};
+use crate::bus::{forward, lockstep_publisher, on_departure, zerr};
 use crate::{vehicle_node, RECORDER_NODE};
 
 /// How patient the clock is.
@@ -97,25 +96,13 @@ pub async fn run(
     )
     .await?;
     let prefix = topics::alive(run, "");
-    let _presence = {
-        let events = events.clone();
-        session
-            .liveliness()
-            .declare_subscriber(topics::alive_all(run))
-            .callback(move |sample| {
-                if sample.kind() == SampleKind::Delete {
-                    let node = sample
-                        .key_expr()
-                        .as_str()
-                        .strip_prefix(&prefix)
-                        .unwrap_or("?")
-                        .to_string();
-                    let _ = events.send(Event::Left(node));
-                }
-            })
-            .await
-            .map_err(zerr)?
-    };
+    let _presence = on_departure(
+        session,
+        topics::alive_all(run),
+        events.clone(),
+        move |key| Event::Left(key.strip_prefix(&prefix).unwrap_or("?").to_string()),
+    )
+    .await?;
     drop(events);
     let _token = session
         .liveliness()

@@ -14,10 +14,9 @@ use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
 use platoon_model::run::RunSpec;
 use platoon_recordings::RecordingWriter;
 use tokio::sync::mpsc;
-use zenoh::sample::SampleKind;
 use zenoh::Session;
 
-use crate::bus::{forward, lockstep_publisher, zerr};
+use crate::bus::{forward, lockstep_publisher, on_departure, zerr};
 use crate::vehicle::Ended;
 use crate::RECORDER_NODE;
 
@@ -108,19 +107,13 @@ pub async fn run(
         },
     )
     .await?;
-    let _clock_watch = {
-        let events = events.clone();
-        session
-            .liveliness()
-            .declare_subscriber(topics::alive(run, "clock"))
-            .callback(move |sample| {
-                if sample.kind() == SampleKind::Delete {
-                    let _ = events.send(Event::ClockLeft);
-                }
-            })
-            .await
-            .map_err(zerr)?
-    };
+    let _clock_watch = on_departure(
+        &session,
+        topics::alive(run, "clock"),
+        events.clone(),
+        |_| Event::ClockLeft,
+    )
+    .await?;
     drop(events);
     let ready = lockstep_publisher(&session, topics::ready(run)).await?;
     let _token = session

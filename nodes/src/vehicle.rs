@@ -15,10 +15,9 @@ use platoon_model::laws::Law;
 use platoon_model::run::RunSpec;
 use platoon_model::Kinematics;
 use tokio::sync::mpsc;
-use zenoh::sample::SampleKind;
 use zenoh::Session;
 
-use crate::bus::{forward, lockstep_publisher, zerr};
+use crate::bus::{forward, lockstep_publisher, on_departure, zerr};
 use crate::neighbours::Neighbours;
 use crate::vehicle_node;
 
@@ -79,19 +78,13 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
     subscriptions.push(forward(&session, topics::clock(run), events.clone(), decode_event).await?);
     subscriptions
         .push(forward(&session, topics::control(run), events.clone(), decode_event).await?);
-    let clock_watch = {
-        let events = events.clone();
-        session
-            .liveliness()
-            .declare_subscriber(topics::alive(run, "clock"))
-            .callback(move |sample| {
-                if sample.kind() == SampleKind::Delete {
-                    let _ = events.send(Event::ClockLeft);
-                }
-            })
-            .await
-            .map_err(zerr)?
-    };
+    let clock_watch = on_departure(
+        &session,
+        topics::alive(run, "clock"),
+        events.clone(),
+        |_| Event::ClockLeft,
+    )
+    .await?;
     drop(events);
     let publisher = lockstep_publisher(&session, topics::vehicle_state(run, id)).await?;
     let ready = lockstep_publisher(&session, topics::ready(run)).await?;

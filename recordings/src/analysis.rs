@@ -5,15 +5,14 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use platoon_messages::{codec, VehicleState};
 use platoon_model::composition::Role;
 use platoon_model::engine::Summary;
 use platoon_model::metrics::{Figures, Metrics, Totals};
 use platoon_model::run::RunSpec;
-use platoon_model::Kinematics;
 use serde::Serialize;
 
-use crate::{Kind, RecordingError, RecordingReader};
+use crate::steps::for_each_step;
+use crate::{RecordingError, RecordingReader};
 
 /// What a recording says about its run.
 #[derive(Debug, Clone, Serialize)]
@@ -34,12 +33,6 @@ pub struct Analysis {
     pub spec: RunSpec,
 }
 
-/// Step-k states being gathered.
-struct Gathering {
-    states: Vec<Kinematics>,
-    count: usize,
-}
-
 /// Analyses a recording; `warmup` overrides the scenario's.
 pub fn analyze(
     path: &Path,
@@ -52,55 +45,20 @@ pub fn analyze(
     if let Some(w) = warmup {
         scenario.warmup = w;
     }
-    let n = spec.roster.ring.vehicles as usize;
     let mut metrics = Metrics::new(spec.roster.ring(), scenario.warmup);
-    let mut pending: BTreeMap<u64, Gathering> = BTreeMap::new();
-    let mut next_step = 0u64;
-    let mut warning = None;
-    while let Some(message) = reader.next_message() {
-        let message = match message {
-            Ok(m) => m,
-            Err(e @ RecordingError::Truncated { .. }) => {
-                warning = Some(format!("{e}; analysed up to the last complete step"));
-                break;
-            }
-            Err(e) => return Err(e),
-        };
-        if message.kind != Kind::State {
-            continue;
-        }
-        let Ok(state) = codec::decode::<VehicleState>(&message.data) else {
-            continue;
-        };
-        if state.id as usize >= n || state.step < next_step {
-            continue;
-        }
-        let gathering = pending.entry(state.step).or_insert_with(|| Gathering {
-            states: vec![Kinematics::default(); n],
-            count: 0,
-        });
-        gathering.states[state.id as usize] = Kinematics {
-            x: state.x,
-            v: state.v,
-            a: state.a,
-        };
-        gathering.count += 1;
-        while let Some(entry) = pending.first_entry() {
-            if *entry.key() != next_step || entry.get().count < n {
-                break;
-            }
-            metrics.observe(scenario.time(next_step), &entry.get().states);
-            entry.remove();
-            next_step += 1;
-        }
-    }
-    if warning.is_none() && next_step != scenario.steps() + 1 {
-        warning = Some(format!(
+    let read = for_each_step(&mut reader, |k, states| {
+        metrics.observe(scenario.time(k), states)
+    })?;
+    let warning = match read.truncated {
+        Some(why) => Some(format!("{why}; analysed up to the last complete step")),
+        None if read.complete != scenario.steps() + 1 => Some(format!(
             "the recording holds {} of the scenario's {} steps",
-            next_step.saturating_sub(1),
+            read.complete.saturating_sub(1),
             scenario.steps()
-        ));
-    }
+        )),
+        None => None,
+    };
+    let next_step = read.complete;
     let totals = metrics.per_vehicle();
     let mut per_role = BTreeMap::new();
     for role in Role::ALL {

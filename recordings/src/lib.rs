@@ -13,7 +13,11 @@
 //! - zstd-compressed chunks.
 
 pub mod analysis;
+pub mod export;
+pub mod figures;
+pub mod plot;
 pub mod reader;
+pub mod steps;
 pub mod writer;
 
 pub use reader::{RecordedMessage, RecordingReader};

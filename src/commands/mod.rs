@@ -7,6 +7,7 @@ pub mod node;
 pub mod recording;
 pub mod run;
 pub mod stability;
+pub mod sweep;
 
 use std::path::Path;
 

@@ -4,6 +4,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use platoon_recordings::analysis::analyze;
+use platoon_recordings::figures::{self, FigureKind};
 use platoon_recordings::{RecordingError, RecordingReader};
 
 use crate::output;
@@ -171,6 +172,55 @@ pub fn analyze_command(args: AnalyzeArgs) -> anyhow::Result<()> {
                 f.min_gap
             );
         }
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct PlotArgs {
+    /// The recording.
+    recording: PathBuf,
+    /// The figure: FIG.png or FIG.svg.
+    #[arg(long)]
+    out: PathBuf,
+    /// space-time (coloured by speed), speed or gap (per vehicle, coloured by role).
+    #[arg(long, default_value = "space-time", value_parser = clap::value_parser!(FigureKind))]
+    kind: FigureKind,
+}
+
+pub fn plot(args: PlotArgs) -> anyhow::Result<()> {
+    figures::draw(&args.recording, &args.out, args.kind).map_err(|e| match e {
+        figures::FigureError::Recording(e) => recording_error(e),
+        figures::FigureError::Plot(e) => crate::bad_input(e),
+    })?;
+    eprintln!("figure: {}", args.out.display());
+    Ok(())
+}
+
+#[derive(clap::Args)]
+pub struct ExportArgs {
+    /// The recording.
+    recording: PathBuf,
+    /// csv (a row per vehicle and step) or json-mcap (JSON messages, Foxglove).
+    #[arg(long, value_parser = ["csv", "json-mcap"])]
+    format: String,
+    /// The file to write.
+    #[arg(long)]
+    out: PathBuf,
+}
+
+pub fn export(args: ExportArgs) -> anyhow::Result<()> {
+    if args.format == "csv" {
+        let read =
+            platoon_recordings::export::csv(&args.recording, &args.out).map_err(recording_error)?;
+        if let Some(why) = read.truncated {
+            eprintln!("warning: {why}; exported up to the last complete step");
+        }
+        eprintln!("{} steps in {}", read.complete, args.out.display());
+    } else {
+        let written = platoon_recordings::export::json_mcap(&args.recording, &args.out)
+            .map_err(recording_error)?;
+        eprintln!("{written} JSON messages in {}", args.out.display());
     }
     Ok(())
 }

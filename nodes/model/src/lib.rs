@@ -29,6 +29,7 @@ pub mod run;
 pub mod scenario;
 pub mod stability;
 pub mod strategy;
+pub mod sweep;
 pub mod topology;
 pub mod update;
 

@@ -1,0 +1,173 @@
+//! Exports of a recording: CSV for pandas and spreadsheets, and an MCAP of
+//! JSON messages with `jsonschema` schemas that Foxglove opens as it is.
+
+use std::collections::{BTreeMap, HashMap};
+use std::fs::File;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use mcap::records::{MessageHeader, Metadata};
+use mcap::{Compression, WriteOptions};
+use platoon_messages::{codec, Control, Tick, VehicleState};
+use serde_json::json;
+
+use crate::steps::{for_each_step, StepsRead};
+use crate::{Kind, RecordingError, RecordingReader};
+
+fn io(path: &Path) -> impl Fn(std::io::Error) -> RecordingError + '_ {
+    move |source| RecordingError::Io {
+        path: path.display().to_string(),
+        source,
+    }
+}
+
+/// One CSV row per vehicle and step: `step,t,id,role,x,v,a,gap`.
+pub fn csv(recording: &Path, out: &Path) -> Result<StepsRead, RecordingError> {
+    let mut reader = RecordingReader::open(recording)?;
+    let spec = reader.spec().clone();
+    let ring = spec.roster.ring();
+    let mut file = BufWriter::new(File::create(out).map_err(io(out))?);
+    let mut failure = None;
+    writeln!(file, "step,t,id,role,x,v,a,gap").map_err(io(out))?;
+    let read = for_each_step(&mut reader, |k, states| {
+        if failure.is_some() {
+            return;
+        }
+        let t = spec.scenario.time(k);
+        for (i, s) in states.iter().enumerate() {
+            let gap = ring.gap_of(i as u32, states);
+            let role = spec.roster.vehicles[i].role;
+            if let Err(e) = writeln!(file, "{k},{t},{i},{role},{},{},{},{gap}", s.x, s.v, s.a) {
+                failure = Some(e);
+                return;
+            }
+        }
+    })?;
+    if let Some(e) = failure {
+        return Err(io(out)(e));
+    }
+    file.flush().map_err(io(out))?;
+    Ok(read)
+}
+
+fn schema(kind: Kind) -> serde_json::Value {
+    let number = json!({"type": "number"});
+    let integer = json!({"type": "integer"});
+    match kind {
+        Kind::State => json!({
+            "type": "object",
+            "title": "platoon.VehicleState",
+            "properties": {"id": integer, "step": integer, "t": number, "x": number, "v": number, "a": number},
+        }),
+        Kind::Tick => json!({
+            "type": "object",
+            "title": "platoon.Tick",
+            "properties": {"step": integer, "t": number},
+        }),
+        Kind::Control => json!({
+            "type": "object",
+            "title": "platoon.Control",
+            "properties": {"kind": {"type": "string"}, "steps": integer, "message": {"type": "string"}},
+        }),
+    }
+}
+
+fn to_json(kind: Kind, data: &[u8]) -> Option<serde_json::Value> {
+    Some(match kind {
+        Kind::State => {
+            let s: VehicleState = codec::decode(data).ok()?;
+            json!({"id": s.id, "step": s.step, "t": s.t, "x": s.x, "v": s.v, "a": s.a})
+        }
+        Kind::Tick => {
+            let t: Tick = codec::decode(data).ok()?;
+            json!({"step": t.step, "t": t.t})
+        }
+        Kind::Control => match codec::decode::<Control>(data).ok()? {
+            Control::Start { steps } => json!({"kind": "start", "steps": steps}),
+            Control::Stop => json!({"kind": "stop"}),
+            Control::Error { message } => json!({"kind": "error", "message": message}),
+            Control::Hello => json!({"kind": "hello"}),
+        },
+    })
+}
+
+/// The recording with every message as JSON (`jsonschema` schemas), the
+/// same channels, log times and metadata: Foxglove plots it without plug-ins.
+pub fn json_mcap(recording: &Path, out: &Path) -> Result<u64, RecordingError> {
+    let mut reader = RecordingReader::open(recording)?;
+    let spec = reader.spec().clone();
+    let name = out.display().to_string();
+    let mcap = |source| RecordingError::Mcap {
+        path: name.clone(),
+        source,
+    };
+    let mut writer = WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .compression_threads(0)
+        .create(BufWriter::new(File::create(out).map_err(io(out))?))
+        .map_err(mcap)?;
+    let mut metadata = BTreeMap::new();
+    metadata.insert("run".to_string(), spec.run.clone());
+    metadata.insert(
+        "scenario".to_string(),
+        serde_json::to_string(&spec.scenario).expect("serialisable"),
+    );
+    metadata.insert(
+        "roster".to_string(),
+        serde_json::to_string(&spec.roster).expect("serialisable"),
+    );
+    writer
+        .write_metadata(&Metadata {
+            name: "platoon".into(),
+            metadata,
+        })
+        .map_err(mcap)?;
+    let mut schemas: HashMap<&'static str, u16> = HashMap::new();
+    let mut channels: HashMap<String, u16> = HashMap::new();
+    let mut written = 0u64;
+    while let Some(message) = reader.next_message() {
+        let message = match message {
+            Ok(m) => m,
+            Err(RecordingError::Truncated { .. }) => break,
+            Err(e) => return Err(e),
+        };
+        let Some(value) = to_json(message.kind, &message.data) else {
+            continue;
+        };
+        let schema = match schemas.get(message.kind.schema_name()) {
+            Some(&id) => id,
+            None => {
+                let text = serde_json::to_vec(&schema(message.kind)).expect("serialisable");
+                let id = writer
+                    .add_schema(message.kind.schema_name(), "jsonschema", &text)
+                    .map_err(mcap)?;
+                schemas.insert(message.kind.schema_name(), id);
+                id
+            }
+        };
+        let channel = match channels.get(&message.topic) {
+            Some(&id) => id,
+            None => {
+                let id = writer
+                    .add_channel(schema, &message.topic, "json", &BTreeMap::new())
+                    .map_err(mcap)?;
+                channels.insert(message.topic.clone(), id);
+                id
+            }
+        };
+        written += 1;
+        writer
+            .write_to_known_channel(
+                &MessageHeader {
+                    channel_id: channel,
+                    sequence: written as u32,
+                    log_time: message.log_time,
+                    publish_time: message.log_time,
+                },
+                &serde_json::to_vec(&value).expect("serialisable"),
+            )
+            .map_err(mcap)?;
+    }
+    writer.finish().map_err(mcap)?;
+    Ok(written)
+}

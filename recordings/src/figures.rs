@@ -1,0 +1,119 @@
+//! Figures of one recording: the time-space diagram, speed and gap over time.
+
+use std::path::Path;
+
+use platoon_model::composition::Role;
+use platoon_model::update::V_MAX;
+
+use crate::plot::{self, Chart, PlotError, Series, PALETTE};
+use crate::steps::for_each_step;
+use crate::{RecordingError, RecordingReader};
+
+/// Which figure of a recording.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FigureKind {
+    SpaceTime,
+    Speed,
+    Gap,
+}
+
+impl std::str::FromStr for FigureKind {
+    type Err = String;
+    fn from_str(text: &str) -> Result<FigureKind, String> {
+        match text {
+            "space-time" => Ok(FigureKind::SpaceTime),
+            "speed" => Ok(FigureKind::Speed),
+            "gap" => Ok(FigureKind::Gap),
+            _ => Err(format!(
+                "unknown figure `{text}`: expected space-time, speed or gap"
+            )),
+        }
+    }
+}
+
+/// A figure could not be made: the recording or the drawing failed.
+#[derive(Debug, thiserror::Error)]
+pub enum FigureError {
+    #[error(transparent)]
+    Recording(#[from] RecordingError),
+    #[error(transparent)]
+    Plot(#[from] PlotError),
+}
+
+/// The colour of a role in every figure.
+pub fn role_color(role: Role) -> plotters::style::RGBColor {
+    match role {
+        Role::HV => plot::GREY,
+        Role::LV1 => PALETTE[3],
+        Role::LV2 => PALETTE[1],
+        Role::PV => PALETTE[0],
+    }
+}
+
+/// Draws `kind` of `recording` into `out` (PNG or SVG).
+pub fn draw(recording: &Path, out: &Path, kind: FigureKind) -> Result<(), FigureError> {
+    let mut reader = RecordingReader::open(recording)?;
+    let spec = reader.spec().clone();
+    let steps = spec.scenario.steps() + 1;
+    let svg = out.extension().is_some_and(|e| e == "svg");
+    // Enough time samples to see waves, few enough for a light SVG.
+    let budget = match (kind, svg) {
+        (FigureKind::SpaceTime, true) => 400,
+        (FigureKind::SpaceTime, false) => 1500,
+        (_, true) => 600,
+        (_, false) => 2000,
+    };
+    let stride = steps.div_ceil(budget).max(1);
+    let ring = spec.roster.ring();
+    let n = ring.vehicles as usize;
+    let mut dots = Vec::new();
+    let mut lines: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n];
+    for_each_step(&mut reader, |k, states| {
+        if k % stride != 0 {
+            return;
+        }
+        let t = spec.scenario.time(k);
+        for (i, s) in states.iter().enumerate() {
+            match kind {
+                FigureKind::SpaceTime => dots.push((t, s.x.rem_euclid(ring.length), s.v)),
+                FigureKind::Speed => lines[i].push((t, s.v)),
+                FigureKind::Gap => lines[i].push((t, ring.gap_of(i as u32, states))),
+            }
+        }
+    })?;
+    let title = format!(
+        "{}: {}, p = {}, {} veh/km",
+        spec.scenario.name, spec.roster.strategy, spec.scenario.penetration, spec.scenario.density
+    );
+    if kind == FigureKind::SpaceTime {
+        return Ok(plot::space_time(out, &title, &dots, ring.length, V_MAX)?);
+    }
+    let mut labelled = [false; 4];
+    let series = spec
+        .roster
+        .vehicles
+        .iter()
+        .zip(lines)
+        .map(|(vehicle, points)| {
+            let first = !std::mem::replace(&mut labelled[vehicle.role as usize], true);
+            Series {
+                label: first.then(|| vehicle.role.name().to_string()),
+                color: role_color(vehicle.role),
+                points,
+            }
+        })
+        .collect();
+    let y_label = if kind == FigureKind::Speed {
+        "speed (m/s)"
+    } else {
+        "gap to predecessor (m)"
+    };
+    let chart = Chart {
+        title,
+        x_label: "time (s)".into(),
+        y_label: y_label.into(),
+        series,
+        legend_left: false,
+    };
+    Ok(plot::lines(out, &[chart], 1)?)
+}

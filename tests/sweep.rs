@@ -1,0 +1,221 @@
+//! End-to-end tests of `platoon sweep`: results equal single runs, a sweep
+//! resumes, shards merge into the whole, figures are drawn, bad grids fail.
+
+mod common;
+
+use std::path::Path;
+
+use common::{json, platoon, stderr};
+
+const GRID: &str = "[scenario]\nduration = 60\nwarmup = 30\n\
+    [[grid]]\nstrategy = [\"CTG-CTG\", \"VTG1-CS\"]\npenetration = [0.4, 1.0]\ndensity = [15, 55]\n\
+    [[grid]]\npenetration = [0.0]\ndensity = [15, 55]\n";
+
+fn s(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+fn rows(path: &Path) -> Vec<csv::StringRecord> {
+    csv::Reader::from_path(path)
+        .unwrap()
+        .records()
+        .map(|r| r.unwrap())
+        .collect()
+}
+
+#[test]
+fn sweep_rows_equal_single_runs_and_resume_skips_finished_rows() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("grid.toml");
+    std::fs::write(&grid, GRID).unwrap();
+    let out = dir.path().join("out");
+    let output = platoon(&["sweep", s(&grid), "--out", s(&out), "--no-plot"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let results = rows(&out.join("results.csv"));
+    assert_eq!(results.len(), 10);
+    let header = csv::Reader::from_path(out.join("results.csv"))
+        .unwrap()
+        .headers()
+        .unwrap()
+        .clone();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    // Each row equals `platoon run` of its scenario, to the last digit.
+    let row = results
+        .iter()
+        .find(|r| {
+            &r[col("strategy")] == "VTG1-CS"
+                && &r[col("penetration")] == "0.4"
+                && &r[col("density")] == "55"
+        })
+        .unwrap();
+    let run = json(&platoon(&[
+        "run",
+        "launch/ring.toml",
+        "--json",
+        "--set",
+        "duration=60",
+        "--set",
+        "warmup=30",
+        "--set",
+        "penetration=0.4",
+        "--set",
+        "density=55",
+        "--set",
+        "strategy=VTG1-CS",
+        "--set",
+        "name=ring",
+    ]));
+    assert_eq!(
+        row[col("fuel_g_per_km")].parse::<f64>().unwrap(),
+        run["fuel_g_per_km"].as_f64().unwrap()
+    );
+    assert_eq!(
+        row[col("min_gap")].parse::<f64>().unwrap(),
+        run["min_gap"].as_f64().unwrap()
+    );
+    assert_eq!(row[col("PV")], run["roles"]["PV"].to_string());
+    // Interrupted: drop the last four rows; the rerun runs only those.
+    let text = std::fs::read_to_string(out.join("results.csv")).unwrap();
+    let kept: Vec<&str> = text.lines().take(7).collect();
+    std::fs::write(out.join("results.csv"), kept.join("\n") + "\n").unwrap();
+    let output = platoon(&["sweep", s(&grid), "--out", s(&out), "--no-plot"]);
+    assert!(
+        stderr(&output).contains("4 to run, 6 done already"),
+        "{}",
+        stderr(&output)
+    );
+    let mut again: Vec<String> = rows(&out.join("results.csv"))
+        .iter()
+        .map(|r| r.iter().collect::<Vec<_>>().join(","))
+        .collect();
+    let mut first: Vec<String> = results
+        .iter()
+        .map(|r| r.iter().collect::<Vec<_>>().join(","))
+        .collect();
+    again.sort();
+    first.sort();
+    assert_eq!(again, first);
+}
+
+#[test]
+fn shards_merge_into_the_whole_and_figures_are_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let grid = dir.path().join("grid.toml");
+    std::fs::write(&grid, GRID).unwrap();
+    let (a, b, whole) = (
+        dir.path().join("a"),
+        dir.path().join("b"),
+        dir.path().join("whole"),
+    );
+    for (shard, out) in [("1/2", &a), ("2/2", &b)] {
+        let output = platoon(&[
+            "sweep",
+            s(&grid),
+            "--out",
+            s(out),
+            "--shard",
+            shard,
+            "--no-plot",
+        ]);
+        assert!(output.status.success(), "{}", stderr(&output));
+        assert_eq!(rows(&out.join("results.csv")).len(), 5);
+    }
+    let merged = dir.path().join("merged.csv");
+    let output = platoon(&[
+        "sweep",
+        "merge",
+        "--out",
+        s(&merged),
+        s(&a.join("results.csv")),
+        s(&b.join("results.csv")),
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let output = platoon(&["sweep", s(&grid), "--out", s(&whole)]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    let sorted = |path: &Path| {
+        let mut v: Vec<String> = rows(path)
+            .iter()
+            .map(|r| r.iter().collect::<Vec<_>>().join(","))
+            .collect();
+        v.sort();
+        v
+    };
+    assert_eq!(sorted(&merged), sorted(&whole.join("results.csv")));
+    for name in [
+        "fuel_vs_density.png",
+        "fuel_vs_penetration.svg",
+        "pm_vs_density.svg",
+        "equilibrium.png",
+    ] {
+        assert!(
+            std::fs::metadata(whole.join("figures").join(name))
+                .unwrap()
+                .len()
+                > 1000,
+            "{name}"
+        );
+    }
+}
+
+#[test]
+fn bad_grids_and_shards_exit_2() {
+    let dir = tempfile::tempdir().unwrap();
+    let cases: [(&str, &str); 3] = [
+        ("[[grid]]\ndensty = [5]\n", "unknown scenario key `densty`"),
+        ("[[grid]]\ndensity = []\n", "grid axis `density` is empty"),
+        ("[scenario]\nseed = 1\n", "no [[grid]] block"),
+    ];
+    for (text, message) in cases {
+        let grid = dir.path().join("bad.toml");
+        std::fs::write(&grid, text).unwrap();
+        let output = platoon(&["sweep", s(&grid), "--out", s(&dir.path().join("o"))]);
+        assert_eq!(output.status.code(), Some(2), "{text}");
+        assert!(stderr(&output).contains(message), "{}", stderr(&output));
+    }
+    let output = platoon(&[
+        "sweep",
+        "launch/paper-grid.toml",
+        "--out",
+        s(dir.path()),
+        "--shard",
+        "3/2",
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        stderr(&output).contains("shard `3/2` is invalid"),
+        "{}",
+        stderr(&output)
+    );
+    let junk = dir.path().join("junk.csv");
+    std::fs::write(&junk, "a,b\n1,2\n").unwrap();
+    let output = platoon(&[
+        "sweep",
+        "merge",
+        "--out",
+        s(&dir.path().join("m.csv")),
+        s(&junk),
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        stderr(&output).contains("is not a platoon results CSV"),
+        "{}",
+        stderr(&output)
+    );
+}
+
+#[test]
+fn the_paper_grid_has_1020_rows() {
+    let text = std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/launch/paper-grid.toml"
+    ))
+    .unwrap();
+    let rows = platoon_model::sweep::rows(&text, &[]).unwrap();
+    assert_eq!(rows.len(), 1020);
+    assert_eq!(
+        rows.iter()
+            .filter(|r| r.scenario.penetration == 0.0)
+            .count(),
+        20
+    );
+}
