@@ -21,6 +21,9 @@ pub struct Args {
     /// Print JSON instead of a table.
     #[arg(long)]
     json: bool,
+    /// Draw the shares against p (Figs. 3-4) into this folder, PNG and SVG.
+    #[arg(long, value_name = "DIR")]
+    plot: Option<std::path::PathBuf>,
 }
 
 /// Fit of one role's share: R² where the theory varies, RMSE where it is constant.
@@ -36,7 +39,13 @@ struct Experiment {
     intensity: f64,
     samples: u32,
     fits: Vec<Fit>,
+    #[serde(skip)]
+    simulated: Vec<Shares>,
+    #[serde(skip)]
+    theory: Vec<Shares>,
 }
+
+const PICKS: [(&str, fn(&Shares) -> f64); 3] = [("LV1", |s| s.lv1), ("LV2", |s| s.lv2), ("PV", |s| s.pv)];
 
 fn experiment(args: &Args, intensity: f64, samples: u32) -> Experiment {
     let ps: Vec<f64> = (1..=99).map(|i| i as f64 / 100.0).collect();
@@ -58,24 +67,56 @@ fn experiment(args: &Args, intensity: f64, samples: u32) -> Experiment {
         simulated.push(mean);
         theory.push(composition::theory(p, args.platoon_size, intensity));
     }
-    let fit = |role, pick: fn(&Shares) -> f64| {
-        let sim: Vec<f64> = simulated.iter().map(pick).collect();
-        let th: Vec<f64> = theory.iter().map(pick).collect();
-        Fit {
-            role,
-            r_squared: r_squared(&sim, &th),
-            rmse: rmse(&sim, &th),
+    let fits = PICKS
+        .iter()
+        .map(|&(role, pick)| {
+            let sim: Vec<f64> = simulated.iter().map(pick).collect();
+            let th: Vec<f64> = theory.iter().map(pick).collect();
+            Fit { role, r_squared: r_squared(&sim, &th), rmse: rmse(&sim, &th) }
+        })
+        .collect();
+    Experiment { intensity, samples, fits, simulated, theory }
+}
+
+/// Figs. 3-4: simulated shares (each sample count) and theory against p.
+fn draw(dir: &std::path::Path, experiments: &[Experiment]) -> anyhow::Result<()> {
+    use platoon_recordings::plot::{lines, Chart, Series, GREY, PALETTE};
+    std::fs::create_dir_all(dir)?;
+    let ps: Vec<f64> = (1..=99).map(|i| i as f64 / 100.0).collect();
+    for intensity in [0.0, 1.0] {
+        let runs: Vec<&Experiment> = experiments.iter().filter(|e| e.intensity == intensity).collect();
+        let charts: Vec<Chart> = PICKS
+            .iter()
+            .map(|&(role, pick)| {
+                let mut series: Vec<Series> = runs
+                    .iter()
+                    .enumerate()
+                    .map(|(i, e)| Series {
+                        label: Some(format!("simulated, {} sample(s)", e.samples)),
+                        color: PALETTE[i],
+                        points: ps.iter().copied().zip(e.simulated.iter().map(pick)).collect(),
+                    })
+                    .collect();
+                series.push(Series {
+                    label: Some("theory (Eqs. 1-6)".into()),
+                    color: GREY,
+                    points: ps.iter().copied().zip(runs[0].theory.iter().map(pick)).collect(),
+                });
+                Chart {
+                    title: format!("P_{role}, O = {intensity}"),
+                    x_label: "CAV penetration p".into(),
+                    y_label: format!("share of {role}"),
+                    series,
+                    legend_left: true,
+                }
+            })
+            .collect();
+        for extension in ["png", "svg"] {
+            lines(&dir.join(format!("composition_O{intensity}.{extension}")), &charts, 3)?;
         }
-    };
-    Experiment {
-        intensity,
-        samples,
-        fits: vec![
-            fit("LV1", |s| s.lv1),
-            fit("LV2", |s| s.lv2),
-            fit("PV", |s| s.pv),
-        ],
     }
+    eprintln!("figures: {}/composition_O0.png, composition_O1.png (and .svg)", dir.display());
+    Ok(())
 }
 
 pub fn main(args: Args) -> anyhow::Result<()> {
@@ -90,6 +131,9 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         if intensity < 1.0 && args.samples > 1 {
             experiments.push(experiment(&args, intensity, args.samples));
         }
+    }
+    if let Some(dir) = &args.plot {
+        draw(dir, &experiments)?;
     }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&experiments)?);

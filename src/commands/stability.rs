@@ -14,6 +14,54 @@ pub struct Args {
     /// Print JSON instead of tables.
     #[arg(long)]
     json: bool,
+    /// Draw Fig. 6 (VTG2's Eq. 26 over speed) and |G(jω)| of every law
+    /// (Eq. 25) at --speed into this folder, PNG and SVG.
+    #[arg(long, value_name = "DIR")]
+    plot: Option<std::path::PathBuf>,
+}
+
+/// Fig. 6 and the magnitude of Eq. (25) per law.
+fn draw(dir: &std::path::Path, speed: f64) -> anyhow::Result<()> {
+    use platoon_recordings::plot::{lines, Chart, Series, PALETTE};
+    std::fs::create_dir_all(dir)?;
+    let vtg2 = Law::new(LawKind::VTG2, Role::PV);
+    let fig6 = Chart {
+        title: "VTG2: Eq. (26) over speed".into(),
+        x_label: "equilibrium speed (m/s)".into(),
+        y_label: "g_v^2 - 2 g_v g_dv - 2(1 - k) g_x".into(),
+        series: vec![Series {
+            label: None,
+            color: PALETTE[0],
+            points: (0..=333)
+                .filter_map(|i| partials(&vtg2, i as f64 * 0.1).map(|p| (p.speed, p.criterion())))
+                .collect(),
+        }],
+        legend_left: true,
+    };
+    let omegas: Vec<f64> = (1..=300).map(|i| i as f64 * 0.01).collect();
+    let gains = Chart {
+        title: format!("|G(jω)| at v_e = {speed} m/s (Eq. 25)"),
+        x_label: "ω (rad/s)".into(),
+        y_label: "|G(jω)|".into(),
+        series: checked_laws()
+            .into_iter()
+            .enumerate()
+            .filter_map(|(i, (name, law))| {
+                let p = partials(&law, speed)?;
+                Some(Series {
+                    label: Some(name.to_string()),
+                    color: PALETTE[i],
+                    points: omegas.iter().map(|&w| (w, p.transfer_magnitude(w))).collect(),
+                })
+            })
+            .collect(),
+        legend_left: false,
+    };
+    for extension in ["png", "svg"] {
+        lines(&dir.join(format!("stability.{extension}")), &[fig6.clone(), gains.clone()], 2)?;
+    }
+    eprintln!("figure: {}/stability.png (and .svg)", dir.display());
+    Ok(())
 }
 
 #[derive(Serialize)]
@@ -59,6 +107,9 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         table_4,
         vtg2_over_speed,
     };
+    if let Some(dir) = &args.plot {
+        draw(dir, args.speed)?;
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
