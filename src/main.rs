@@ -32,6 +32,8 @@ enum Command {
     Analyze(commands::recording::AnalyzeArgs),
     /// Run a grid of scenarios on every core; results CSV and figures.
     Sweep(commands::sweep::Args),
+    /// Play a recording back over Zenoh, or run some vehicles live inside it.
+    Replay(commands::replay::Args),
     /// Figures of a recording: time-space diagram, speed or gap over time.
     Plot(commands::recording::PlotArgs),
     /// Export a recording as CSV or as an MCAP of JSON messages (Foxglove).
@@ -76,6 +78,7 @@ fn main() -> ExitCode {
         Command::Info(args) => commands::recording::info(args),
         Command::Analyze(args) => commands::recording::analyze_command(args),
         Command::Sweep(args) => commands::sweep::main(args),
+        Command::Replay(args) => commands::replay::main(args),
         Command::Plot(args) => commands::recording::plot(args),
         Command::Export(args) => commands::recording::export(args),
         Command::Stability(args) => commands::stability::main(args),

@@ -25,6 +25,8 @@ use platoon_nodes::vehicle::{self, Ended};
 use platoon_nodes::worker;
 use tokio::process::{Child, Command};
 
+pub mod replay;
+
 /// Where the vehicle nodes run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Hosting {

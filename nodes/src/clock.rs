@@ -49,6 +49,8 @@ pub struct ClockReport {
     pub elapsed: Duration,
     /// Malformed payloads seen on the run's topics.
     pub malformed: u64,
+    /// Every vehicle's sums, for summaries of some of them.
+    pub per_vehicle: Vec<platoon_model::metrics::Totals>,
 }
 
 enum Event {
@@ -190,6 +192,7 @@ pub async fn run(
                 summary: Summary::new(&spec.scenario, &spec.roster, metrics.per_vehicle()),
                 elapsed: started.elapsed(),
                 malformed,
+                per_vehicle: metrics.per_vehicle().to_vec(),
             })
         }
         Err(error) => {

@@ -24,6 +24,7 @@
 pub mod bus;
 pub mod clock;
 pub mod neighbours;
+pub mod playback;
 pub mod recorder;
 pub mod spec;
 pub mod vehicle;

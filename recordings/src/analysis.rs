@@ -39,14 +39,14 @@ pub fn analyze(
     warmup: Option<f64>,
     per_vehicle: bool,
 ) -> Result<Analysis, RecordingError> {
-    let mut reader = RecordingReader::open(path)?;
+    let reader = RecordingReader::open(path)?;
     let spec = reader.spec().clone();
     let mut scenario = spec.scenario.clone();
     if let Some(w) = warmup {
         scenario.warmup = w;
     }
     let mut metrics = Metrics::new(spec.roster.ring(), scenario.warmup);
-    let read = for_each_step(&mut reader, |k, states| {
+    let read = for_each_step(reader, |k, states| {
         metrics.observe(scenario.time(k), states)
     })?;
     let warning = match read.truncated {

@@ -23,13 +23,13 @@ fn io(path: &Path) -> impl Fn(std::io::Error) -> RecordingError + '_ {
 
 /// One CSV row per vehicle and step: `step,t,id,role,x,v,a,gap`.
 pub fn csv(recording: &Path, out: &Path) -> Result<StepsRead, RecordingError> {
-    let mut reader = RecordingReader::open(recording)?;
+    let reader = RecordingReader::open(recording)?;
     let spec = reader.spec().clone();
     let ring = spec.roster.ring();
     let mut file = BufWriter::new(File::create(out).map_err(io(out))?);
     let mut failure = None;
     writeln!(file, "step,t,id,role,x,v,a,gap").map_err(io(out))?;
-    let read = for_each_step(&mut reader, |k, states| {
+    let read = for_each_step(reader, |k, states| {
         if failure.is_some() {
             return;
         }

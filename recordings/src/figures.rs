@@ -52,7 +52,7 @@ pub fn role_color(role: Role) -> plotters::style::RGBColor {
 
 /// Draws `kind` of `recording` into `out` (PNG or SVG).
 pub fn draw(recording: &Path, out: &Path, kind: FigureKind) -> Result<(), FigureError> {
-    let mut reader = RecordingReader::open(recording)?;
+    let reader = RecordingReader::open(recording)?;
     let spec = reader.spec().clone();
     let steps = spec.scenario.steps() + 1;
     let svg = out.extension().is_some_and(|e| e == "svg");
@@ -68,7 +68,7 @@ pub fn draw(recording: &Path, out: &Path, kind: FigureKind) -> Result<(), Figure
     let n = ring.vehicles as usize;
     let mut dots = Vec::new();
     let mut lines: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n];
-    for_each_step(&mut reader, |k, states| {
+    for_each_step(reader, |k, states| {
         if k % stride != 0 {
             return;
         }

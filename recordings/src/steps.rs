@@ -23,56 +23,101 @@ struct Gathering {
     count: usize,
 }
 
+/// A recording's steps, pulled one at a time.
+pub struct Steps {
+    reader: RecordingReader,
+    n: usize,
+    pending: BTreeMap<u64, Gathering>,
+    next: u64,
+    truncated: Option<String>,
+    done: bool,
+}
+
+impl Steps {
+    pub fn new(reader: RecordingReader) -> Steps {
+        let n = reader.spec().roster.ring.vehicles as usize;
+        Steps {
+            reader,
+            n,
+            pending: BTreeMap::new(),
+            next: 0,
+            truncated: None,
+            done: false,
+        }
+    }
+
+    pub fn reader(&self) -> &RecordingReader {
+        &self.reader
+    }
+
+    /// The next complete step, None at the end (see [`Steps::read`]).
+    pub fn next_step(&mut self) -> Result<Option<(u64, Vec<Kinematics>)>, RecordingError> {
+        loop {
+            if let Some(entry) = self.pending.first_entry() {
+                if *entry.key() == self.next && entry.get().count == self.n {
+                    let step = self.next;
+                    self.next += 1;
+                    return Ok(Some((step, entry.remove().states)));
+                }
+            }
+            if self.done {
+                return Ok(None);
+            }
+            let message = match self.reader.next_message() {
+                None => {
+                    self.done = true;
+                    continue;
+                }
+                Some(Ok(m)) => m,
+                Some(Err(e @ RecordingError::Truncated { .. })) => {
+                    self.truncated = Some(e.to_string());
+                    self.done = true;
+                    continue;
+                }
+                Some(Err(e)) => return Err(e),
+            };
+            if message.kind != Kind::State {
+                continue;
+            }
+            let Ok(state) = codec::decode::<VehicleState>(&message.data) else {
+                continue;
+            };
+            if state.id as usize >= self.n || state.step < self.next {
+                continue;
+            }
+            let n = self.n;
+            let gathering = self.pending.entry(state.step).or_insert_with(|| Gathering {
+                states: vec![Kinematics::default(); n],
+                count: 0,
+            });
+            gathering.states[state.id as usize] = Kinematics {
+                x: state.x,
+                v: state.v,
+                a: state.a,
+            };
+            gathering.count += 1;
+        }
+    }
+
+    /// How far the pass got.
+    pub fn read(&self) -> StepsRead {
+        StepsRead {
+            complete: self.next,
+            truncated: self.truncated.clone(),
+        }
+    }
+}
+
 /// Calls `each(k, states)` for every complete step k = 0, 1, ... in order.
 /// A truncated file ends the pass at its last complete step (reported in
 /// [`StepsRead::truncated`]); any other error is returned.
 pub fn for_each_step(
-    reader: &mut RecordingReader,
+    reader: RecordingReader,
     mut each: impl FnMut(u64, &[Kinematics]),
 ) -> Result<StepsRead, RecordingError> {
-    let n = reader.spec().roster.ring.vehicles as usize;
-    let mut pending: BTreeMap<u64, Gathering> = BTreeMap::new();
-    let mut next = 0u64;
-    let mut truncated = None;
-    while let Some(message) = reader.next_message() {
-        let message = match message {
-            Ok(m) => m,
-            Err(e @ RecordingError::Truncated { .. }) => {
-                truncated = Some(e.to_string());
-                break;
-            }
-            Err(e) => return Err(e),
-        };
-        if message.kind != Kind::State {
-            continue;
-        }
-        let Ok(state) = codec::decode::<VehicleState>(&message.data) else {
-            continue;
-        };
-        if state.id as usize >= n || state.step < next {
-            continue;
-        }
-        let gathering = pending.entry(state.step).or_insert_with(|| Gathering {
-            states: vec![Kinematics::default(); n],
-            count: 0,
-        });
-        gathering.states[state.id as usize] = Kinematics {
-            x: state.x,
-            v: state.v,
-            a: state.a,
-        };
-        gathering.count += 1;
-        while let Some(entry) = pending.first_entry() {
-            if *entry.key() != next || entry.get().count < n {
-                break;
-            }
-            each(next, &entry.get().states);
-            entry.remove();
-            next += 1;
-        }
+    let mut steps = Steps::new(reader);
+    while let Some((k, states)) = steps.next_step()? {
+        each(k, &states);
     }
-    Ok(StepsRead {
-        complete: next,
-        truncated,
-    })
+    Ok(steps.read())
 }

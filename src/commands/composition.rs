@@ -45,7 +45,10 @@ struct Experiment {
     theory: Vec<Shares>,
 }
 
-const PICKS: [(&str, fn(&Shares) -> f64); 3] = [("LV1", |s| s.lv1), ("LV2", |s| s.lv2), ("PV", |s| s.pv)];
+/// A role's share out of [`Shares`].
+type Pick = fn(&Shares) -> f64;
+
+const PICKS: [(&str, Pick); 3] = [("LV1", |s| s.lv1), ("LV2", |s| s.lv2), ("PV", |s| s.pv)];
 
 fn experiment(args: &Args, intensity: f64, samples: u32) -> Experiment {
     let ps: Vec<f64> = (1..=99).map(|i| i as f64 / 100.0).collect();
@@ -72,10 +75,20 @@ fn experiment(args: &Args, intensity: f64, samples: u32) -> Experiment {
         .map(|&(role, pick)| {
             let sim: Vec<f64> = simulated.iter().map(pick).collect();
             let th: Vec<f64> = theory.iter().map(pick).collect();
-            Fit { role, r_squared: r_squared(&sim, &th), rmse: rmse(&sim, &th) }
+            Fit {
+                role,
+                r_squared: r_squared(&sim, &th),
+                rmse: rmse(&sim, &th),
+            }
         })
         .collect();
-    Experiment { intensity, samples, fits, simulated, theory }
+    Experiment {
+        intensity,
+        samples,
+        fits,
+        simulated,
+        theory,
+    }
 }
 
 /// Figs. 3-4: simulated shares (each sample count) and theory against p.
@@ -84,7 +97,10 @@ fn draw(dir: &std::path::Path, experiments: &[Experiment]) -> anyhow::Result<()>
     std::fs::create_dir_all(dir)?;
     let ps: Vec<f64> = (1..=99).map(|i| i as f64 / 100.0).collect();
     for intensity in [0.0, 1.0] {
-        let runs: Vec<&Experiment> = experiments.iter().filter(|e| e.intensity == intensity).collect();
+        let runs: Vec<&Experiment> = experiments
+            .iter()
+            .filter(|e| e.intensity == intensity)
+            .collect();
         let charts: Vec<Chart> = PICKS
             .iter()
             .map(|&(role, pick)| {
@@ -94,13 +110,21 @@ fn draw(dir: &std::path::Path, experiments: &[Experiment]) -> anyhow::Result<()>
                     .map(|(i, e)| Series {
                         label: Some(format!("simulated, {} sample(s)", e.samples)),
                         color: PALETTE[i],
-                        points: ps.iter().copied().zip(e.simulated.iter().map(pick)).collect(),
+                        points: ps
+                            .iter()
+                            .copied()
+                            .zip(e.simulated.iter().map(pick))
+                            .collect(),
                     })
                     .collect();
                 series.push(Series {
                     label: Some("theory (Eqs. 1-6)".into()),
                     color: GREY,
-                    points: ps.iter().copied().zip(runs[0].theory.iter().map(pick)).collect(),
+                    points: ps
+                        .iter()
+                        .copied()
+                        .zip(runs[0].theory.iter().map(pick))
+                        .collect(),
                 });
                 Chart {
                     title: format!("P_{role}, O = {intensity}"),
@@ -112,10 +136,17 @@ fn draw(dir: &std::path::Path, experiments: &[Experiment]) -> anyhow::Result<()>
             })
             .collect();
         for extension in ["png", "svg"] {
-            lines(&dir.join(format!("composition_O{intensity}.{extension}")), &charts, 3)?;
+            lines(
+                &dir.join(format!("composition_O{intensity}.{extension}")),
+                &charts,
+                3,
+            )?;
         }
     }
-    eprintln!("figures: {}/composition_O0.png, composition_O1.png (and .svg)", dir.display());
+    eprintln!(
+        "figures: {}/composition_O0.png, composition_O1.png (and .svg)",
+        dir.display()
+    );
     Ok(())
 }
 

@@ -5,6 +5,7 @@ pub mod composition;
 pub mod launch;
 pub mod node;
 pub mod recording;
+pub mod replay;
 pub mod run;
 pub mod stability;
 pub mod sweep;

@@ -51,14 +51,21 @@ fn draw(dir: &std::path::Path, speed: f64) -> anyhow::Result<()> {
                 Some(Series {
                     label: Some(name.to_string()),
                     color: PALETTE[i],
-                    points: omegas.iter().map(|&w| (w, p.transfer_magnitude(w))).collect(),
+                    points: omegas
+                        .iter()
+                        .map(|&w| (w, p.transfer_magnitude(w)))
+                        .collect(),
                 })
             })
             .collect(),
         legend_left: false,
     };
     for extension in ["png", "svg"] {
-        lines(&dir.join(format!("stability.{extension}")), &[fig6.clone(), gains.clone()], 2)?;
+        lines(
+            &dir.join(format!("stability.{extension}")),
+            &[fig6.clone(), gains.clone()],
+            2,
+        )?;
     }
     eprintln!("figure: {}/stability.png (and .svg)", dir.display());
     Ok(())

@@ -1,0 +1,267 @@
+//! Replays of a recording over Zenoh: plain playback with the recorded
+//! timing (like `ros2 bag play`), and selective replay, where some vehicles
+//! run live inside the recorded traffic in lockstep with a clock.
+
+use std::future::Future;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use platoon_model::metrics::{Figures, Totals};
+use platoon_model::run::RunSpec;
+use platoon_model::scenario::Scenario;
+use platoon_nodes::bus::{lockstep_publisher, zerr, BusOptions};
+use platoon_nodes::clock::{self, ClockOptions};
+use platoon_nodes::{playback, recorder, spec, vehicle};
+use platoon_recordings::steps::Steps;
+use platoon_recordings::RecordingReader;
+use tokio::sync::mpsc;
+use zenoh::key_expr::KeyExpr;
+
+/// How to play a recording back.
+#[derive(Debug, Clone)]
+pub struct ReplayOptions {
+    /// Speed-up of the recorded timing; 0 plays as fast as possible.
+    pub rate: f64,
+    /// Skip messages before this simulated time (s).
+    pub start: f64,
+    /// Only topics intersecting this key expression.
+    pub topics: Option<String>,
+    /// Play again and again until cancelled.
+    pub looped: bool,
+    /// Publish under this run id instead of the recorded one.
+    pub run: Option<String>,
+    /// Wait up to this long for a subscriber before playing.
+    pub wait: Duration,
+    pub bus: BusOptions,
+}
+
+/// What a playback published.
+#[derive(Debug, Clone)]
+pub struct ReplayReport {
+    pub messages: u64,
+    pub passes: u64,
+    pub run: String,
+}
+
+/// Reads a recording's messages on a blocking thread into a bounded channel.
+fn read_messages(
+    path: PathBuf,
+) -> mpsc::Receiver<anyhow::Result<platoon_recordings::RecordedMessage>> {
+    let (sender, receiver) = mpsc::channel(1024);
+    tokio::task::spawn_blocking(move || {
+        let mut reader = match RecordingReader::open(&path) {
+            Ok(r) => r,
+            Err(e) => return drop(sender.blocking_send(Err(e.into()))),
+        };
+        while let Some(message) = reader.next_message() {
+            if sender.blocking_send(message.map_err(Into::into)).is_err() {
+                return;
+            }
+        }
+    });
+    receiver
+}
+
+/// Plays `path` back over Zenoh.
+pub async fn replay(
+    path: &Path,
+    options: &ReplayOptions,
+    cancel: impl Future<Output = ()>,
+) -> anyhow::Result<ReplayReport> {
+    let mut recorded = RecordingReader::open(path)?.spec().clone();
+    let old_prefix = format!("platoon/{}/", recorded.run);
+    let run = options.run.clone().unwrap_or_else(|| recorded.run.clone());
+    let new_prefix = format!("platoon/{run}/");
+    recorded.run = run.clone();
+    let filter = match &options.topics {
+        Some(pattern) => Some(
+            KeyExpr::new(pattern.clone())
+                .map_err(|e| anyhow::anyhow!("--topics `{pattern}`: {e}"))?,
+        ),
+        None => None,
+    };
+    let session = options.bus.open().await?;
+    let _roster = spec::serve(&session, &recorded).await?;
+    let mut publishers: std::collections::HashMap<String, zenoh::pubsub::Publisher<'static>> =
+        Default::default();
+    let start_ns = (options.start * 1e9).round() as u64;
+    tokio::pin!(cancel);
+    let mut messages = 0u64;
+    let mut passes = 0u64;
+    loop {
+        passes += 1;
+        let mut source = read_messages(path.to_path_buf());
+        let mut clock: Option<(Instant, u64)> = None;
+        while let Some(message) = source.recv().await {
+            let message = message?;
+            if message.log_time < start_ns {
+                continue;
+            }
+            let topic = match message.topic.strip_prefix(&old_prefix) {
+                Some(rest) => format!("{new_prefix}{rest}"),
+                None => message.topic.clone(),
+            };
+            if let Some(filter) = &filter {
+                if !filter.intersects(&KeyExpr::new(topic.clone()).map_err(zerr)?) {
+                    continue;
+                }
+            }
+            if !publishers.contains_key(&topic) {
+                let publisher = lockstep_publisher(&session, topic.clone()).await?;
+                if publishers.is_empty() {
+                    wait_for_subscriber(&publisher, options.wait).await?;
+                }
+                publishers.insert(topic.clone(), publisher);
+            }
+            if options.rate > 0.0 {
+                let (wall, first) = *clock.get_or_insert((Instant::now(), message.log_time));
+                let due = wall
+                    + Duration::from_secs_f64(
+                        (message.log_time - first) as f64 / 1e9 / options.rate,
+                    );
+                tokio::select! {
+                    _ = &mut cancel => return Ok(ReplayReport { messages, passes, run }),
+                    _ = tokio::time::sleep_until(due.into()) => {}
+                }
+            }
+            publishers[&topic].put(message.data).await.map_err(zerr)?;
+            messages += 1;
+        }
+        if !options.looped {
+            break;
+        }
+    }
+    session.close().await.map_err(zerr)?;
+    Ok(ReplayReport {
+        messages,
+        passes,
+        run,
+    })
+}
+
+async fn wait_for_subscriber(
+    publisher: &zenoh::pubsub::Publisher<'static>,
+    patience: Duration,
+) -> anyhow::Result<()> {
+    let started = Instant::now();
+    while started.elapsed() < patience {
+        if publisher.matching_status().await.map_err(zerr)?.matching() {
+            return Ok(());
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    Ok(())
+}
+
+/// A selective replay's result.
+#[derive(Debug, Clone)]
+pub struct LiveOutcome {
+    /// The live vehicles' figures (collisions included).
+    pub live: Figures,
+    pub live_ids: Vec<u32>,
+    /// The run's summary over every vehicle.
+    pub summary: platoon_model::engine::Summary,
+    pub recording: Option<recorder::RecorderReport>,
+}
+
+/// The scenario of a selective replay: the recorded one with `sets`, which
+/// may change how vehicles drive (strategy, topology) but not the traffic.
+pub fn live_scenario(recorded: &Scenario, sets: &[String]) -> anyhow::Result<Scenario> {
+    let mut scenario = recorded.clone();
+    for set in sets {
+        scenario.assign(set)?;
+    }
+    scenario.validate()?;
+    let same_traffic = scenario.vehicle_count() == recorded.vehicle_count()
+        && scenario.ring_length == recorded.ring_length
+        && scenario.dt == recorded.dt
+        && scenario.duration == recorded.duration
+        && scenario.penetration == recorded.penetration
+        && scenario.platoon_size == recorded.platoon_size
+        && scenario.platoon_intensity == recorded.platoon_intensity
+        && scenario.seed == recorded.seed;
+    if !same_traffic {
+        bail!(platoon_model::scenario::ScenarioError::BadValue {
+            key: "--set".into(),
+            value: sets.join(" "),
+            expected: "only strategy, topology.kind, warmup or name in a selective replay (the recorded traffic is fixed)".into(),
+        });
+    }
+    Ok(scenario)
+}
+
+/// Runs `live` vehicles of the recording at `path` live (with `sets`),
+/// every other vehicle played back, on one session in lockstep.
+pub async fn replay_live(
+    path: &Path,
+    live: Vec<u32>,
+    sets: &[String],
+    record: Option<PathBuf>,
+    bus: &BusOptions,
+    progress: impl FnMut(u64),
+    cancel: impl Future<Output = ()>,
+) -> anyhow::Result<LiveOutcome> {
+    let recorded = RecordingReader::open(path)?.spec().clone();
+    let n = recorded.roster.ring.vehicles;
+    if let Some(&bad) = live.iter().find(|&&id| id >= n) {
+        bail!(platoon_model::scenario::ScenarioError::BadValue {
+            key: "--live".into(),
+            value: bad.to_string(),
+            expected: format!("vehicle ids below {n}"),
+        });
+    }
+    let scenario = live_scenario(&recorded.scenario, sets)?;
+    let run = format!("{}-live", recorded.run);
+    let spec = Arc::new(RunSpec::new(run, scenario, recorded.launch_file.clone()));
+    let session = bus.open().await?;
+    let recorder = record.map(|out| {
+        let (session, spec) = (session.clone(), spec.clone());
+        tokio::spawn(async move { recorder::run(session, spec, &out).await })
+    });
+    let played: Vec<u32> = (0..n).filter(|id| !live.contains(id)).collect();
+    let (steps_in, steps_out) = mpsc::channel(64);
+    let source = path.to_path_buf();
+    tokio::task::spawn_blocking(move || -> anyhow::Result<()> {
+        let mut steps = Steps::new(RecordingReader::open(&source)?);
+        while let Some(step) = steps.next_step()? {
+            if steps_in.blocking_send(step).is_err() {
+                break;
+            }
+        }
+        Ok(())
+    });
+    let playback = tokio::spawn(playback::run(
+        session.clone(),
+        spec.clone(),
+        played,
+        steps_out,
+    ));
+    let vehicles: Vec<_> = live
+        .iter()
+        .map(|&id| tokio::spawn(vehicle::run(session.clone(), spec.clone(), id)))
+        .collect();
+    let options = ClockOptions {
+        expect_recorder: recorder.is_some(),
+        ..ClockOptions::default()
+    };
+    let report = clock::run(&session, &spec, &options, progress, cancel).await;
+    let recording = match recorder {
+        Some(task) => Some(task.await.context("the recorder task")??),
+        None => None,
+    };
+    let _ = tokio::time::timeout(Duration::from_secs(5), playback).await;
+    for task in vehicles {
+        let _ = tokio::time::timeout(Duration::from_secs(5), task).await;
+    }
+    let _ = session.close().await;
+    let report = report?;
+    let live_totals = Totals::combine(live.iter().map(|&id| &report.per_vehicle[id as usize]));
+    Ok(LiveOutcome {
+        live: live_totals.figures(),
+        live_ids: live,
+        summary: report.summary,
+        recording,
+    })
+}

@@ -1,0 +1,107 @@
+//! The playback node: stands in for the recorded vehicles of a selective
+//! replay. It answers the clock exactly as vehicle nodes do (step-0 states
+//! and `Ready` on Hello, the step-(k+1) states on tick k), but its states come
+//! from the recording, so the recorded traffic does not react to the live
+//! vehicles.
+
+use std::sync::Arc;
+
+use anyhow::Context;
+use platoon_messages::{codec, topics, Control, Ready, Tick};
+use platoon_model::run::RunSpec;
+use platoon_model::Kinematics;
+use tokio::sync::mpsc;
+use zenoh::Session;
+
+use crate::bus::{forward, lockstep_publisher, zerr};
+use crate::vehicle::Ended;
+use crate::vehicle_node;
+
+enum Event {
+    Tick(Tick),
+    Control(Control),
+    Malformed,
+}
+
+/// Plays vehicles `ids` of `spec` from `steps` (every vehicle's recorded
+/// states, step 0 first) in lockstep with the clock.
+pub async fn run(
+    session: Session,
+    spec: Arc<RunSpec>,
+    ids: Vec<u32>,
+    mut steps: mpsc::Receiver<(u64, Vec<Kinematics>)>,
+) -> anyhow::Result<Ended> {
+    let run = spec.run.as_str();
+    let (events, mut inbox) = mpsc::unbounded_channel();
+    let decode = |key: &str, payload: &[u8]| {
+        Some(if key.ends_with("/clock") {
+            codec::decode(payload)
+                .map(Event::Tick)
+                .unwrap_or(Event::Malformed)
+        } else {
+            codec::decode(payload)
+                .map(Event::Control)
+                .unwrap_or(Event::Malformed)
+        })
+    };
+    let _clock = forward(&session, topics::clock(run), events.clone(), decode).await?;
+    let _control = forward(&session, topics::control(run), events, decode).await?;
+    let mut publishers = Vec::new();
+    let mut tokens = Vec::new();
+    for &id in &ids {
+        publishers.push(lockstep_publisher(&session, topics::vehicle_state(run, id)).await?);
+        tokens.push(
+            session
+                .liveliness()
+                .declare_token(topics::alive(run, &vehicle_node(id)))
+                .await
+                .map_err(zerr)?,
+        );
+    }
+    let ready = lockstep_publisher(&session, topics::ready(run)).await?;
+    let (mut step, mut states) = steps.recv().await.context("the recording has no step 0")?;
+    let publish = |step: u64, states: &[Kinematics]| -> Vec<(usize, Vec<u8>)> {
+        ids.iter()
+            .enumerate()
+            .map(|(i, &id)| {
+                (
+                    i,
+                    codec::encode(&spec.state_message(id, step, states[id as usize])),
+                )
+            })
+            .collect()
+    };
+    loop {
+        let Some(event) = inbox.recv().await else {
+            return Ok(Ended::Aborted("the session closed".into()));
+        };
+        match event {
+            Event::Control(Control::Hello) if step == 0 => {
+                for (i, message) in publish(0, &states) {
+                    publishers[i].put(message).await.map_err(zerr)?;
+                }
+                for &id in &ids {
+                    ready
+                        .put(codec::encode(&Ready {
+                            node: vehicle_node(id),
+                        }))
+                        .await
+                        .map_err(zerr)?;
+                }
+            }
+            Event::Tick(tick) if tick.step == step => {
+                let Some((next, next_states)) = steps.recv().await else {
+                    return Ok(Ended::Aborted(format!("the recording ends at step {step}")));
+                };
+                (step, states) = (next, next_states);
+                for (i, message) in publish(step, &states) {
+                    publishers[i].put(message).await.map_err(zerr)?;
+                }
+            }
+            Event::Control(Control::Stop) => return Ok(Ended::Stopped),
+            Event::Control(Control::Error { message }) => return Ok(Ended::Aborted(message)),
+            Event::Malformed => tracing::warn!("playback ignored a malformed message"),
+            _ => {}
+        }
+    }
+}

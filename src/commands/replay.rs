@@ -1,0 +1,153 @@
+//! `platoon replay`: a recording back on Zenoh, or some of its vehicles live
+//! inside the recorded traffic (`--live`).
+
+use std::path::PathBuf;
+use std::time::Duration;
+
+use platoon_launch::replay::{self, ReplayOptions};
+use serde::Serialize;
+
+use super::bus::BusArgs;
+use super::recording::recording_error;
+use crate::output;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// The recording.
+    recording: PathBuf,
+    /// Speed-up of the recorded timing (0: as fast as possible).
+    #[arg(long, default_value_t = 1.0)]
+    rate: f64,
+    /// Start at this simulated time (s).
+    #[arg(long, default_value_t = 0.0)]
+    start: f64,
+    /// Only topics intersecting this Zenoh key expression, e.g. `platoon/*/vehicle/3/state`.
+    #[arg(long)]
+    topics: Option<String>,
+    /// Play again and again (Ctrl-C stops).
+    #[arg(long = "loop")]
+    looped: bool,
+    /// Publish under this run id.
+    #[arg(long)]
+    run: Option<String>,
+    /// Seconds to wait for a subscriber before playing.
+    #[arg(long, default_value_t = 2.0)]
+    wait: f64,
+    /// Run these vehicles live (`3`, `3-6`, `3,5,9`), the others played back.
+    #[arg(long, value_name = "IDS")]
+    live: Option<String>,
+    /// With --live: override how the live vehicles drive (strategy, topology.kind).
+    #[arg(long = "set", value_name = "KEY=VALUE", requires = "live")]
+    sets: Vec<String>,
+    /// With --live: record the selective replay.
+    #[arg(long, value_name = "OUT.mcap", requires = "live")]
+    record: Option<PathBuf>,
+    /// With --live: print the result as JSON.
+    #[arg(long, requires = "live")]
+    json: bool,
+    #[command(flatten)]
+    bus: BusArgs,
+}
+
+fn parse_ids(text: &str) -> anyhow::Result<Vec<u32>> {
+    let mut ids = Vec::new();
+    for part in text.split(',') {
+        ids.extend(
+            platoon_launch::parse_vehicles(part)
+                .map_err(|e| crate::bad_input(format!("--live {text}: {e:#}")))?,
+        );
+    }
+    ids.sort_unstable();
+    ids.dedup();
+    Ok(ids)
+}
+
+#[derive(Serialize)]
+struct LiveReport {
+    live: Vec<u32>,
+    note: &'static str,
+    live_figures: platoon_model::metrics::Figures,
+    summary: platoon_model::engine::Summary,
+}
+
+const NOTE: &str = "the recorded vehicles do not react to the live ones";
+
+pub fn main(args: Args) -> anyhow::Result<()> {
+    if !(args.rate.is_finite() && args.rate >= 0.0) {
+        return Err(crate::bad_input(format!(
+            "--rate {} is invalid: expected a speed-up >= 0",
+            args.rate
+        )));
+    }
+    // Fail on a bad file before any network set-up.
+    let recorded = platoon_recordings::RecordingReader::open(&args.recording)
+        .map_err(recording_error)?
+        .spec()
+        .clone();
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?;
+    let bus = args.bus.options(None)?;
+    let cancel = async {
+        let _ = tokio::signal::ctrl_c().await;
+    };
+    if let Some(live) = &args.live {
+        let ids = parse_ids(live)?;
+        let s = &recorded.scenario;
+        let progress = output::Progress::new(s.steps(), s.dt, recorded.roster.ring.vehicles);
+        let outcome = runtime.block_on(replay::replay_live(
+            &args.recording,
+            ids,
+            &args.sets,
+            args.record.clone(),
+            &bus,
+            |s| progress.set(s),
+            cancel,
+        ));
+        progress.finish();
+        let outcome = outcome?;
+        eprintln!("note: {NOTE}");
+        if let Some(r) = &outcome.recording {
+            eprintln!("recording: {} ({} messages)", r.path.display(), r.messages);
+        }
+        let report = LiveReport {
+            live: outcome.live_ids,
+            note: NOTE,
+            live_figures: outcome.live,
+            summary: outcome.summary,
+        };
+        if args.json {
+            println!("{}", serde_json::to_string(&report)?);
+            return Ok(());
+        }
+        let f = &report.live_figures;
+        println!(
+            "live vehicles {:?} ({} inside the recorded traffic)",
+            report.live, report.summary.strategy
+        );
+        println!("  mean speed  {:.3} m/s", f.mean_speed);
+        println!(
+            "  fuel        {}",
+            f.fuel_g_per_km
+                .map_or("undefined".into(), |x| format!("{x:.2} g/km"))
+        );
+        println!("  collisions  {}", f.collisions);
+        println!("  min gap     {:.3} m", f.min_gap);
+        return Ok(());
+    }
+    let options = ReplayOptions {
+        rate: args.rate,
+        start: args.start,
+        topics: args.topics.clone(),
+        looped: args.looped,
+        run: args.run.clone(),
+        wait: Duration::try_from_secs_f64(args.wait.max(0.0)).unwrap_or_default(),
+        bus,
+    };
+    let report = runtime.block_on(replay::replay(&args.recording, &options, cancel))?;
+    eprintln!(
+        "replayed {} messages as run {} ({} pass(es))",
+        report.messages, report.run, report.passes
+    );
+    Ok(())
+}

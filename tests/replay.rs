@@ -1,0 +1,127 @@
+//! End-to-end tests of `platoon replay`: a recorded replay gives back the
+//! same payloads per channel, and a selective replay without overrides
+//! reproduces the recording bit for bit.
+
+mod common;
+
+use std::process::{Command, Stdio};
+
+use common::{json, platoon, state_payloads, stderr, with_sets};
+
+const SETS: [&str; 4] = ["duration=20", "warmup=5", "vehicles=10", "strategy=VTG2-CS"];
+
+fn s(path: &std::path::Path) -> &str {
+    path.to_str().unwrap()
+}
+
+#[test]
+fn recording_a_replay_gives_back_the_same_payloads() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("original.mcap");
+    json(&platoon(&with_sets(
+        "run",
+        &SETS,
+        &["--record", s(&original)],
+    )));
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let copy = dir.path().join("copy.mcap");
+    let recorder = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "node",
+            "recorder",
+            "--run",
+            "replayed",
+            "--out",
+            s(&copy),
+            "--listen",
+            &endpoint,
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let output = platoon(&[
+        "replay",
+        s(&original),
+        "--rate",
+        "0",
+        "--run",
+        "replayed",
+        "--wait",
+        "20",
+        "--connect",
+        &endpoint,
+    ]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(stderr(&output).contains(&format!(
+        "replayed {} messages as run replayed",
+        10 * 201 + 200 + 2
+    )));
+    let recorded = recorder.wait_with_output().unwrap();
+    assert!(recorded.status.success(), "{}", stderr(&recorded));
+    assert!(state_payloads(&copy) == state_payloads(&original));
+    let summary = json(&platoon(&["analyze", s(&original), "--json"]));
+    let replayed = json(&platoon(&["analyze", s(&copy), "--json"]));
+    assert_eq!(summary["fuel_g_per_km"], replayed["fuel_g_per_km"]);
+}
+
+#[test]
+fn selective_replay_without_overrides_reproduces_the_recording() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("original.mcap");
+    let summary = json(&platoon(&with_sets(
+        "run",
+        &SETS,
+        &["--record", s(&original)],
+    )));
+    let live = dir.path().join("live.mcap");
+    let output = platoon(&[
+        "replay",
+        s(&original),
+        "--live",
+        "6-9",
+        "--record",
+        s(&live),
+        "--json",
+    ]);
+    let report = json(&output);
+    assert!(stderr(&output).contains("do not react to the live ones"));
+    assert_eq!(report["live"], serde_json::json!([6, 7, 8, 9]));
+    assert_eq!(report["summary"]["fuel_g_per_km"], summary["fuel_g_per_km"]);
+    assert_eq!(report["summary"]["min_gap"], summary["min_gap"]);
+    // Every vehicle's states, live or played back, are the recorded bytes.
+    assert!(state_payloads(&live) == state_payloads(&original));
+    // Another strategy for the platoon: its vehicles drive differently.
+    let other = json(&platoon(&[
+        "replay",
+        s(&original),
+        "--live",
+        "6-9",
+        "--set",
+        "strategy=BS-CS",
+        "--json",
+    ]));
+    assert_ne!(
+        other["live_figures"]["mean_speed"],
+        report["live_figures"]["mean_speed"]
+    );
+    assert_eq!(other["summary"]["strategy"], "BS-CS");
+    // The traffic itself cannot change.
+    let output = platoon(&[
+        "replay",
+        s(&original),
+        "--live",
+        "6",
+        "--set",
+        "vehicles=12",
+    ]);
+    assert_eq!(output.status.code(), Some(2));
+    let output = platoon(&["replay", s(&original), "--live", "60"]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(stderr(&output).contains("expected vehicle ids below 10"));
+}
