@@ -6,8 +6,7 @@ use std::fs::File;
 use std::io::{BufWriter, Write};
 use std::path::Path;
 
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Compression, WriteOptions};
+use mcap::records::MessageHeader;
 use platoon_messages::{codec, Control, Tick, VehicleState};
 use serde_json::json;
 
@@ -101,27 +100,7 @@ pub fn json_mcap(recording: &Path, out: &Path) -> Result<u64, RecordingError> {
         path: name.clone(),
         source,
     };
-    let mut writer = WriteOptions::new()
-        .compression(Some(Compression::Zstd))
-        .compression_threads(0)
-        .create(BufWriter::new(File::create(out).map_err(io(out))?))
-        .map_err(mcap)?;
-    let mut metadata = BTreeMap::new();
-    metadata.insert("run".to_string(), spec.run.clone());
-    metadata.insert(
-        "scenario".to_string(),
-        serde_json::to_string(&spec.scenario).expect("serialisable"),
-    );
-    metadata.insert(
-        "roster".to_string(),
-        serde_json::to_string(&spec.roster).expect("serialisable"),
-    );
-    writer
-        .write_metadata(&Metadata {
-            name: "platoon".into(),
-            metadata,
-        })
-        .map_err(mcap)?;
+    let mut writer = crate::writer::create_mcap(out, &spec, None)?;
     let mut schemas: HashMap<&'static str, u16> = HashMap::new();
     let mut channels: HashMap<String, u16> = HashMap::new();
     let mut written = 0u64;

@@ -11,6 +11,51 @@ use platoon_model::run::RunSpec;
 
 use crate::{Kind, RecordingError, FORMAT_VERSION};
 
+/// Creates an MCAP file (zstd chunks) whose first record is the `platoon`
+/// metadata of `spec`; `format_version` marks a recording this crate reads.
+pub(crate) fn create_mcap(
+    path: &Path,
+    spec: &RunSpec,
+    format_version: Option<u32>,
+) -> Result<Writer<BufWriter<File>>, RecordingError> {
+    let name = path.display().to_string();
+    let file = File::create(path).map_err(|source| RecordingError::Io {
+        path: name.clone(),
+        source,
+    })?;
+    let mcap = |source| RecordingError::Mcap {
+        path: name.clone(),
+        source,
+    };
+    let mut writer = WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .compression_threads(0)
+        .profile("platoon")
+        .library(concat!("platoon/", env!("CARGO_PKG_VERSION")))
+        .create(BufWriter::with_capacity(1 << 20, file))
+        .map_err(mcap)?;
+    let mut metadata = BTreeMap::new();
+    if let Some(version) = format_version {
+        metadata.insert("format_version".to_string(), version.to_string());
+    }
+    metadata.insert("run".to_string(), spec.run.clone());
+    metadata.insert(
+        "scenario".to_string(),
+        serde_json::to_string(&spec.scenario).expect("serialisable"),
+    );
+    metadata.insert(
+        "roster".to_string(),
+        serde_json::to_string(&spec.roster).expect("serialisable"),
+    );
+    writer
+        .write_metadata(&Metadata {
+            name: "platoon".into(),
+            metadata,
+        })
+        .map_err(mcap)?;
+    Ok(writer)
+}
+
 /// An open recording. Dropping it without [`finish`](Self::finish) still
 /// closes the file properly (the mcap writer finishes on drop).
 pub struct RecordingWriter {
@@ -31,38 +76,11 @@ impl RecordingWriter {
                 source,
             })?;
         }
-        let file = File::create(path).map_err(|source| RecordingError::Io {
-            path: name.clone(),
-            source,
-        })?;
+        let mut writer = create_mcap(path, spec, Some(FORMAT_VERSION))?;
         let mcap = |source| RecordingError::Mcap {
             path: name.clone(),
             source,
         };
-        let mut writer = WriteOptions::new()
-            .compression(Some(Compression::Zstd))
-            .compression_threads(0)
-            .profile("platoon")
-            .library(concat!("platoon/", env!("CARGO_PKG_VERSION")))
-            .create(BufWriter::with_capacity(1 << 20, file))
-            .map_err(mcap)?;
-        let mut metadata = BTreeMap::new();
-        metadata.insert("format_version".to_string(), FORMAT_VERSION.to_string());
-        metadata.insert("run".to_string(), spec.run.clone());
-        metadata.insert(
-            "scenario".to_string(),
-            serde_json::to_string(&spec.scenario).expect("serialisable"),
-        );
-        metadata.insert(
-            "roster".to_string(),
-            serde_json::to_string(&spec.roster).expect("serialisable"),
-        );
-        writer
-            .write_metadata(&Metadata {
-                name: "platoon".into(),
-                metadata,
-            })
-            .map_err(mcap)?;
         writer
             .attach(&Attachment {
                 log_time: 0,
