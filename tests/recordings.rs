@@ -275,3 +275,79 @@ print(states, "platoon" in meta, meta["platoon"]["format_version"])
     );
     assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "204 True 1");
 }
+
+/// An MCAP file with `platoon` metadata of the given format version and one
+/// channel of the given schema.
+fn hand_made(path: &Path, version: &str, schema: &str) {
+    let scenario = platoon_model::scenario::Scenario::default();
+    let roster = platoon_model::roster::Roster::build(&scenario);
+    let mut writer = mcap::Writer::new(std::io::BufWriter::new(
+        std::fs::File::create(path).unwrap(),
+    ))
+    .unwrap();
+    let metadata = [
+        ("format_version", version.to_string()),
+        ("run", "r".to_string()),
+        ("scenario", serde_json::to_string(&scenario).unwrap()),
+        ("roster", serde_json::to_string(&roster).unwrap()),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect();
+    writer
+        .write_metadata(&mcap::records::Metadata {
+            name: "platoon".into(),
+            metadata,
+        })
+        .unwrap();
+    let schema = writer.add_schema(schema, "platoon-layout", b"").unwrap();
+    let channel = writer
+        .add_channel(
+            schema,
+            "platoon/r/vehicle/0/state",
+            "bincode",
+            &Default::default(),
+        )
+        .unwrap();
+    writer
+        .write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: 0,
+                log_time: 0,
+                publish_time: 0,
+            },
+            &[0u8; 44],
+        )
+        .unwrap();
+    writer.finish().unwrap();
+}
+
+#[test]
+fn newer_formats_and_unknown_schemas_are_named() {
+    let dir = tempfile::tempdir().unwrap();
+    let newer = dir.path().join("newer.mcap");
+    hand_made(&newer, "2", "platoon.VehicleState");
+    let output = platoon(&["analyze", path_str(&newer)]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        stderr(&output).contains("format version 2 is newer than this program's 1"),
+        "{}",
+        stderr(&output)
+    );
+    let unknown = dir.path().join("unknown.mcap");
+    hand_made(&unknown, "1", "other.Thing");
+    let output = platoon(&["info", path_str(&unknown)]);
+    assert_eq!(output.status.code(), Some(2));
+    assert!(
+        stderr(&output).contains("unknown message schema `other.Thing`"),
+        "{}",
+        stderr(&output)
+    );
+    // A sane hand-made file reads: one state, a summary with one zstd chunk.
+    let fine = dir.path().join("fine.mcap");
+    hand_made(&fine, "1", "platoon.VehicleState");
+    let output = platoon(&["info", path_str(&fine)]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(String::from_utf8_lossy(&output.stdout).contains("1 chunks, zstd"));
+}

@@ -279,3 +279,41 @@ impl State {
         }
     }
 }
+
+/// What the summary section says about the chunks: their count and
+/// compression(s), or None for a file without a summary (a truncated one).
+pub fn chunk_compression(path: &Path) -> Option<(usize, Vec<String>)> {
+    use mcap::sans_io::{SummaryReadEvent, SummaryReader, SummaryReaderOptions};
+    use std::io::Seek;
+    let mut file = File::open(path).ok()?;
+    let size = file.metadata().ok()?.len();
+    let mut reader =
+        SummaryReader::new_with_options(SummaryReaderOptions::default().with_file_size(size));
+    while let Some(event) = reader.next_event() {
+        match event.ok()? {
+            SummaryReadEvent::ReadRequest(n) => {
+                let read = file.read(reader.insert(n)).ok()?;
+                reader.notify_read(read);
+            }
+            SummaryReadEvent::SeekRequest(to) => {
+                let position = file.seek(to).ok()?;
+                reader.notify_seeked(position);
+            }
+        }
+    }
+    let summary = reader.finish()?;
+    let mut kinds: Vec<String> = summary
+        .chunk_indexes
+        .iter()
+        .map(|c| {
+            if c.compression.is_empty() {
+                "none".to_string()
+            } else {
+                c.compression.clone()
+            }
+        })
+        .collect();
+    kinds.sort();
+    kinds.dedup();
+    Some((summary.chunk_indexes.len(), kinds))
+}

@@ -34,10 +34,11 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
                 entry.1 = entry.1.min(m.log_time);
                 entry.2 = entry.2.max(m.log_time);
             }
-            Err(e) => {
+            Err(e @ RecordingError::Truncated { .. }) => {
                 truncated = Some(e);
                 break;
             }
+            Err(e) => return Err(recording_error(e)),
         }
     }
     let size = std::fs::metadata(&args.recording)
@@ -49,8 +50,12 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
         .fold((u64::MAX, 0), |(s, e), t| (s.min(t.1), e.max(t.2)));
     let s = &spec.scenario;
     let r = spec.roster.roles();
+    let chunks = match platoon_recordings::reader::chunk_compression(&args.recording) {
+        Some((count, kinds)) => format!("{count} chunks, {}", kinds.join(", ")),
+        None => "no summary section: not closed properly".to_string(),
+    };
     println!(
-        "file         {} ({size} bytes, zstd chunks)",
+        "file         {} ({size} bytes, {chunks})",
         args.recording.display()
     );
     println!("run          {}", spec.run);
