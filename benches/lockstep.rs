@@ -35,20 +35,30 @@ async fn raw_vehicle(
     session: zenoh::Session,
     i: u32,
     steps: u64,
-) -> (Vec<zenoh::pubsub::Subscriber<()>>, tokio::task::JoinHandle<()>) {
+) -> (
+    Vec<zenoh::pubsub::Subscriber<()>>,
+    tokio::task::JoinHandle<()>,
+) {
     let pred = (i + VEHICLES - 1) % VEHICLES;
     let (events, mut inbox) = mpsc::unbounded_channel::<(bool, u64)>();
     let keep = vec![
-        forward(&session, format!("raw/state/{pred}"), events.clone(), |_, p| {
-            Some((false, u64::from_le_bytes(p[4..12].try_into().unwrap())))
+        forward(
+            &session,
+            format!("raw/state/{pred}"),
+            events.clone(),
+            |_, p| Some((false, u64::from_le_bytes(p[4..12].try_into().unwrap()))),
+        )
+        .await
+        .unwrap(),
+        forward(&session, "raw/tick".into(), events, |_, p| {
+            Some((true, u64::from_le_bytes(p[0..8].try_into().unwrap())))
         })
         .await
         .unwrap(),
-        forward(&session, "raw/tick".into(), events, |_, p| Some((true, u64::from_le_bytes(p[0..8].try_into().unwrap()))))
-            .await
-            .unwrap(),
     ];
-    let publisher = lockstep_publisher(&session, format!("raw/state/{i}")).await.unwrap();
+    let publisher = lockstep_publisher(&session, format!("raw/state/{i}"))
+        .await
+        .unwrap();
     let task = tokio::spawn(async move {
         let (mut tick, mut have, mut step) = (None, 0u64, 0u64);
         while let Some((is_tick, s)) = inbox.recv().await {
@@ -75,11 +85,16 @@ async fn raw_vehicle(
 async fn raw_clock(session: &zenoh::Session, steps: u64, settle: Duration) -> f64 {
     let (to_clock, mut inbox) = mpsc::unbounded_channel::<(u32, u64)>();
     let _states = forward(session, "raw/state/*".into(), to_clock, |_, p| {
-        Some((u32::from_le_bytes(p[0..4].try_into().unwrap()), u64::from_le_bytes(p[4..12].try_into().unwrap())))
+        Some((
+            u32::from_le_bytes(p[0..4].try_into().unwrap()),
+            u64::from_le_bytes(p[4..12].try_into().unwrap()),
+        ))
     })
     .await
     .unwrap();
-    let ticks = lockstep_publisher(session, "raw/tick".into()).await.unwrap();
+    let ticks = lockstep_publisher(session, "raw/tick".into())
+        .await
+        .unwrap();
     let started = Instant::now();
     let mut seen = vec![false; VEHICLES as usize];
     while seen.iter().any(|s| !s) || started.elapsed() < settle {
@@ -96,7 +111,10 @@ async fn raw_clock(session: &zenoh::Session, steps: u64, settle: Duration) -> f6
         ticks.put(k.to_le_bytes().to_vec()).await.unwrap();
         let mut count = 0;
         while count < VEHICLES {
-            let (_, step) = tokio::time::timeout(Duration::from_secs(10), inbox.recv()).await.expect("a raw state").unwrap();
+            let (_, step) = tokio::time::timeout(Duration::from_secs(10), inbox.recv())
+                .await
+                .expect("a raw state")
+                .unwrap();
             if step == k + 1 {
                 count += 1;
             }
@@ -121,9 +139,17 @@ async fn raw_shared(steps: u64) -> f64 {
 /// The raw exchange with the vehicles in a second process on `sessions`
 /// client sessions, the clock on a router session here.
 async fn raw_remote(steps: u64, sessions: usize) -> f64 {
-    let port = std::net::TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
     let endpoint = format!("tcp/127.0.0.1:{port}");
-    let bus = BusOptions { mode: Some("router".into()), listen: vec![endpoint.clone()], ..BusOptions::default() };
+    let bus = BusOptions {
+        mode: Some("router".into()),
+        listen: vec![endpoint.clone()],
+        ..BusOptions::default()
+    };
     let session = bus.open().await.unwrap();
     let mut child = std::process::Command::new(std::env::current_exe().unwrap())
         .env(CHILD, format!("{endpoint} {sessions} {steps}"))
@@ -140,15 +166,30 @@ const CHILD: &str = "PLATOON_BENCH_RAW_CHILD";
 
 async fn raw_child(spec: &str) {
     let parts: Vec<&str> = spec.split(' ').collect();
-    let (endpoint, sessions, steps) = (parts[0], parts[1].parse::<usize>().unwrap(), parts[2].parse::<u64>().unwrap());
-    let bus = BusOptions { mode: Some("client".into()), connect: vec![endpoint.to_string()], ..BusOptions::default() };
+    let (endpoint, sessions, steps) = (
+        parts[0],
+        parts[1].parse::<usize>().unwrap(),
+        parts[2].parse::<u64>().unwrap(),
+    );
+    let bus = BusOptions {
+        mode: Some("client".into()),
+        connect: vec![endpoint.to_string()],
+        ..BusOptions::default()
+    };
     let mut opened = Vec::new();
     for _ in 0..sessions {
         opened.push(bus.open().await.unwrap());
     }
     let mut vehicles = Vec::new();
     for i in 0..VEHICLES {
-        vehicles.push(raw_vehicle(opened[i as usize * sessions / VEHICLES as usize].clone(), i, steps).await);
+        vehicles.push(
+            raw_vehicle(
+                opened[i as usize * sessions / VEHICLES as usize].clone(),
+                i,
+                steps,
+            )
+            .await,
+        );
     }
     for (_subscribers, task) in vehicles {
         task.await.unwrap();
