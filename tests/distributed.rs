@@ -114,13 +114,18 @@ fn cs_platoon_across_the_seam_is_bit_identical() {
 }
 
 #[test]
-fn other_topology_is_bit_identical() {
+fn other_topology_with_lag_and_perturbation_is_bit_identical() {
     let sets = [
         SHORT[0],
         SHORT[1],
         "strategy=CTG-CS",
         "vehicles=8",
         "topology.kind=bdl",
+        "lag=0.3",
+        "perturbation.vehicle=2",
+        "perturbation.at=1",
+        "perturbation.duration=2",
+        "perturbation.accel=-4",
     ];
     assert_modes_agree(&sets, &["tasks", "workers:2"]);
 }

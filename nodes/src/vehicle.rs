@@ -2,7 +2,7 @@
 //!
 //! It subscribes to exactly the states its roster entry reads, to the clock
 //! and to run control. On tick k, once it holds every step-k state it reads,
-//! it steps its law with [`next_state`] (the inline engine's function) and
+//! it steps its law with [`StepRule::next_state`] (the inline engine's) and
 //! publishes its step-(k+1) state. It never sees another vehicle's state
 //! except through the bus.
 
@@ -10,8 +10,7 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
-use platoon_model::engine::next_state;
-use platoon_model::laws::Law;
+use platoon_model::engine::{Driver, StepRule};
 use platoon_model::run::RunSpec;
 use platoon_model::Kinematics;
 use tokio::sync::mpsc;
@@ -58,9 +57,9 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
         .get(id as usize)
         .with_context(|| format!("vehicle {id} is not in the roster of run {run}"))?
         .clone();
-    let law = Law::new(entry.law, entry.role);
+    let driver = Driver::new(&entry);
+    let rule = StepRule::new(&spec.scenario);
     let ring = spec.roster.ring();
-    let dt = spec.scenario.dt;
 
     let (events, mut inbox) = mpsc::unbounded_channel();
     let mut subscriptions = Vec::new();
@@ -146,7 +145,7 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
             }
         }
         if tick == Some(step) && neighbours.complete(step) {
-            own = next_state(&law, &entry.inputs, id, &ring, dt, |j| {
+            own = rule.next_state(&driver, &ring, step, |j| {
                 if j == id {
                     own
                 } else {

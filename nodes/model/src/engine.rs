@@ -1,5 +1,5 @@
 //! The inline engine: every vehicle's law stepped in one loop over arrays,
-//! no bus. The Zenoh vehicle nodes step the same [`next_state`].
+//! no bus. The Zenoh vehicle nodes step the same [`StepRule::next_state`].
 
 use serde::{Deserialize, Serialize};
 
@@ -7,23 +7,75 @@ use crate::laws::{CarFollowing, Law};
 use crate::metrics::{Figures, Metrics, Totals};
 use crate::ring::Ring;
 use crate::roster::{Inputs, RoleCounts, Roster};
+use crate::scenario::Perturbation;
 use crate::scenario::Scenario;
 use crate::update::advance;
+use crate::update::Lag;
 use crate::Kinematics;
 
-/// One vehicle's step: its command from the step-k states (`state(id)`),
-/// then the update scheme. Inline and distributed modes share it.
-#[inline]
-pub fn next_state(
-    law: &Law,
-    inputs: &Inputs,
-    id: u32,
-    ring: &Ring,
-    dt: f64,
-    state: impl Fn(u32) -> Kinematics,
-) -> Kinematics {
-    let situation = inputs.situation(id, ring, &state);
-    advance(state(id), law.acceleration(&situation), dt)
+/// How commands become motion in a run: the update scheme of MODEL.md
+/// section 3 with the section-10 extensions that act on it (a perturbation
+/// that overrides one vehicle's command, the CAVs' actuator lag).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRule {
+    pub dt: f64,
+    lag: Option<Lag>,
+    perturbation: Option<Perturbation>,
+}
+
+impl StepRule {
+    pub fn new(scenario: &Scenario) -> StepRule {
+        StepRule {
+            dt: scenario.dt,
+            lag: (scenario.lag > 0.0).then(|| Lag::new(scenario.lag, scenario.dt)),
+            perturbation: (scenario.perturbation.duration > 0.0).then_some(scenario.perturbation),
+        }
+    }
+
+    /// One vehicle's step from step k: its command from the step-k states
+    /// (`state(id)`), then the update. Inline and distributed modes share it.
+    #[inline]
+    pub fn next_state(
+        &self,
+        vehicle: &Driver,
+        ring: &Ring,
+        step: u64,
+        state: impl Fn(u32) -> Kinematics,
+    ) -> Kinematics {
+        let id = vehicle.id;
+        let t = step as f64 * self.dt;
+        let command = match self.perturbation {
+            Some(p) if p.vehicle == id && p.at <= t && t < p.at + p.duration => p.accel,
+            _ => vehicle
+                .law
+                .acceleration(&vehicle.inputs.situation(id, ring, &state)),
+        };
+        match self.lag {
+            Some(lag) if vehicle.lagged => lag.advance(state(id), command, self.dt),
+            _ => advance(state(id), command, self.dt),
+        }
+    }
+}
+
+/// One vehicle as the engine and the vehicle node step it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Driver {
+    pub id: u32,
+    pub law: Law,
+    pub inputs: Inputs,
+    /// Whether the actuator lag applies (CAVs).
+    pub lagged: bool,
+}
+
+impl Driver {
+    pub fn new(vehicle: &crate::roster::Vehicle) -> Driver {
+        Driver {
+            id: vehicle.id,
+            law: Law::new(vehicle.law, vehicle.role),
+            inputs: vehicle.inputs,
+            lagged: vehicle.role.is_cav(),
+        }
+    }
 }
 
 /// The laws of a roster, one per vehicle.
@@ -39,9 +91,8 @@ pub fn laws(roster: &Roster) -> Vec<Law> {
 #[derive(Debug, Clone)]
 pub struct Engine {
     ring: Ring,
-    dt: f64,
-    laws: Vec<Law>,
-    inputs: Vec<Inputs>,
+    rule: StepRule,
+    drivers: Vec<Driver>,
     states: Vec<Kinematics>,
     next: Vec<Kinematics>,
     step: u64,
@@ -54,9 +105,8 @@ impl Engine {
         let states = ring.initial_states();
         Engine {
             ring,
-            dt: scenario.dt,
-            laws: laws(roster),
-            inputs: roster.vehicles.iter().map(|v| v.inputs).collect(),
+            rule: StepRule::new(scenario),
+            drivers: roster.vehicles.iter().map(Driver::new).collect(),
             next: states.clone(),
             states,
             step: 0,
@@ -76,15 +126,10 @@ impl Engine {
     /// Advances every vehicle from step k to k + 1, simultaneously.
     pub fn advance(&mut self) {
         let states = &self.states;
-        for (i, next) in self.next.iter_mut().enumerate() {
-            *next = next_state(
-                &self.laws[i],
-                &self.inputs[i],
-                i as u32,
-                &self.ring,
-                self.dt,
-                |j| states[j as usize],
-            );
+        for (driver, next) in self.drivers.iter().zip(self.next.iter_mut()) {
+            *next = self
+                .rule
+                .next_state(driver, &self.ring, self.step, |j| states[j as usize]);
         }
         std::mem::swap(&mut self.states, &mut self.next);
         self.step += 1;
@@ -214,6 +259,69 @@ mod tests {
         assert_eq!(first.v, u * 0.1);
         assert_eq!(first.x, 0.5 * first.v * 0.1);
         assert_eq!(first.a, first.v / 0.1);
+    }
+
+    #[test]
+    fn a_perturbation_overrides_one_command_for_its_window() {
+        // Four HVs at rest; vehicle 2 commanded -3 for t in [0, 0.2): it
+        // stays at rest for steps 0 and 1 (the speed clamp), then drives.
+        let s = scenario(&[
+            "penetration=0",
+            "vehicles=4",
+            "duration=1",
+            "warmup=0",
+            "perturbation.vehicle=2",
+            "perturbation.duration=0.2",
+            "perturbation.accel=-3",
+        ]);
+        let roster = Roster::build(&s);
+        let mut engine = Engine::new(&s, &roster);
+        let u = 1.0 - (2.0f64 / 245.0).powi(2);
+        engine.advance();
+        assert_eq!(engine.states()[2].v, 0.0);
+        assert_eq!(engine.states()[1].v, u * 0.1);
+        engine.advance();
+        assert_eq!(engine.states()[2].v, 0.0);
+        engine.advance();
+        assert!(engine.states()[2].v > 0.0);
+        // A uniform ring stays uniform without it; with it, it does not.
+        let quiet = run(&scenario(&[
+            "penetration=0",
+            "vehicles=20",
+            "duration=300",
+            "warmup=100",
+        ]));
+        let kicked = run(&scenario(&[
+            "penetration=0",
+            "vehicles=20",
+            "duration=300",
+            "warmup=100",
+            "perturbation.vehicle=0",
+            "perturbation.at=100",
+            "perturbation.duration=3",
+            "perturbation.accel=-5",
+        ]));
+        assert!(kicked.figures.min_gap < quiet.figures.min_gap - 1.0);
+    }
+
+    #[test]
+    fn the_actuator_lag_acts_on_cavs_only() {
+        // p = 0.5 of 4: vehicles 2, 3 are CAVs. From rest every gap is 245.
+        let s = scenario(&[
+            "penetration=0.5",
+            "vehicles=4",
+            "duration=1",
+            "warmup=0",
+            "lag=0.3",
+            "strategy=CTG-CTG",
+        ]);
+        let roster = Roster::build(&s);
+        let mut engine = Engine::new(&s, &roster);
+        engine.advance();
+        let factor = 1.0 - (-0.1f64 / 0.3).exp();
+        // The HV: IDM unlagged. The CAV leader (CTG, h 1.1): 0.1*(245 - 2) = 24.3, clamped to 1, lagged.
+        assert_eq!(engine.states()[1].v, (1.0 - (2.0f64 / 245.0).powi(2)) * 0.1);
+        assert_eq!(engine.states()[2].v, factor * 1.0 * 0.1);
     }
 
     #[test]

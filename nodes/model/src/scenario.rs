@@ -12,17 +12,18 @@ use crate::VEHICLE_LENGTH;
 
 /// The scenario keys, as the launch file's `[scenario]` table and `--set` name them.
 pub const SCENARIO_KEYS: &str = "name, ring_length, density, vehicles, penetration, \
-    platoon_size, platoon_intensity, strategy, duration, dt, warmup, seed";
+    platoon_size, platoon_intensity, strategy, duration, dt, warmup, seed, lag";
 
 /// Keys of the other tables, set as `table.key`.
-pub const TABLE_KEYS: &str = "topology.kind";
+pub const TABLE_KEYS: &str =
+    "topology.kind, perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel";
 
 /// A scenario that is wrong, with the key it concerns.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScenarioError {
     #[error("unknown scenario key `{0}`; expected one of: {SCENARIO_KEYS} (or {TABLE_KEYS})")]
     UnknownKey(String),
-    #[error("unknown table `[{0}]` in the launch file; expected [scenario] or [topology]")]
+    #[error("unknown table `[{0}]` in the launch file; expected [scenario], [topology] or [perturbation]")]
     UnknownTable(String),
     #[error("`{key}` = {value} is invalid: expected {expected}")]
     BadValue {
@@ -62,6 +63,26 @@ pub struct Scenario {
     pub warmup: f64,
     pub seed: u64,
     pub topology: Topology,
+    /// CAV actuator lag time constant (s); 0 turns it off (MODEL.md 10).
+    #[serde(default)]
+    pub lag: f64,
+    /// A command override of one vehicle (MODEL.md 10); off while its duration is 0.
+    #[serde(default)]
+    pub perturbation: Perturbation,
+}
+
+/// For `at <= t_k < at + duration`, vehicle `vehicle`'s command is `accel`
+/// (before clamping). A duration of 0 means no perturbation.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Perturbation {
+    pub vehicle: u32,
+    /// Start (s).
+    pub at: f64,
+    /// Length (s).
+    pub duration: f64,
+    /// The command while it lasts (m/s²).
+    pub accel: f64,
 }
 
 impl Default for Scenario {
@@ -80,6 +101,8 @@ impl Default for Scenario {
             warmup: 1800.0,
             seed: 1,
             topology: Topology::Paper,
+            lag: 0.0,
+            perturbation: Perturbation::default(),
         }
     }
 }
@@ -93,7 +116,7 @@ impl Scenario {
         let mut scenario = Scenario::default();
         for (name, value) in &table {
             let entries = match (name.as_str(), value.as_table()) {
-                ("scenario" | "topology", Some(entries)) => entries,
+                ("scenario" | "topology" | "perturbation", Some(entries)) => entries,
                 _ => return Err(ScenarioError::UnknownTable(name.clone())),
             };
             for (key, value) in entries {
@@ -157,6 +180,11 @@ impl Scenario {
                 self.topology = Topology::parse(&name)
                     .ok_or_else(|| bad(key, value, "one of paper, pf, plf, bd, bdl"))?;
             }
+            "lag" => self.lag = number(key, value)?,
+            "perturbation.vehicle" => self.perturbation.vehicle = count(key, value)?,
+            "perturbation.at" => self.perturbation.at = number(key, value)?,
+            "perturbation.duration" => self.perturbation.duration = number(key, value)?,
+            "perturbation.accel" => self.perturbation.accel = number(key, value)?,
             _ => return Err(ScenarioError::UnknownKey(key.to_string())),
         }
         Ok(())
@@ -248,6 +276,37 @@ impl Scenario {
                 self.ring_length
             ),
         )?;
+        check(
+            self.lag.is_finite() && self.lag >= 0.0,
+            "lag",
+            self.lag,
+            "a time constant >= 0 (s; 0 = off)",
+        )?;
+        let p = &self.perturbation;
+        check(
+            p.at.is_finite() && p.at >= 0.0,
+            "perturbation.at",
+            p.at,
+            "a time >= 0 (s)",
+        )?;
+        check(
+            p.duration.is_finite() && p.duration >= 0.0,
+            "perturbation.duration",
+            p.duration,
+            "a duration >= 0 (s; 0 = off)",
+        )?;
+        check(
+            p.accel.is_finite(),
+            "perturbation.accel",
+            p.accel,
+            "an acceleration (m/s²)",
+        )?;
+        check(
+            p.duration == 0.0 || p.vehicle < n,
+            "perturbation.vehicle",
+            p.vehicle as f64,
+            &format!("a vehicle id below N = {n}"),
+        )?;
         Ok(())
     }
 
@@ -290,9 +349,21 @@ impl Scenario {
         scenario.insert("seed".into(), (self.seed as i64).into());
         let mut topology = toml::Table::new();
         topology.insert("kind".into(), self.topology.name().into());
+        if self.lag > 0.0 {
+            scenario.insert("lag".into(), self.lag.into());
+        }
         let mut file = toml::Table::new();
         file.insert("scenario".into(), scenario.into());
         file.insert("topology".into(), topology.into());
+        if self.perturbation != Perturbation::default() {
+            let p = &self.perturbation;
+            let mut perturbation = toml::Table::new();
+            perturbation.insert("vehicle".into(), i64::from(p.vehicle).into());
+            perturbation.insert("at".into(), p.at.into());
+            perturbation.insert("duration".into(), p.duration.into());
+            perturbation.insert("accel".into(), p.accel.into());
+            file.insert("perturbation".into(), perturbation.into());
+        }
         file.to_string()
     }
 }
@@ -362,6 +433,10 @@ mod tests {
         s.assign("strategy=CTG-CS").unwrap();
         s.assign("topology.kind=pf").unwrap();
         s.assign("scenario.vehicles=12").unwrap();
+        s.assign("lag=0.3").unwrap();
+        s.assign("perturbation.vehicle=3").unwrap();
+        s.assign("perturbation.duration=2").unwrap();
+        s.assign("perturbation.accel=-3").unwrap();
         assert_eq!((s.penetration, s.vehicle_count()), (0.4, 12));
         assert_eq!(s.topology, Topology::Pf);
         // The resolved file reads back as the same scenario.
@@ -429,6 +504,15 @@ mod tests {
         assert_eq!(rejected_key(&["ring_length=0"]), "ring_length");
         assert_eq!(rejected_key(&["dt=fast"]), "dt");
         assert_eq!(rejected_key(&["seed=-3"]), "seed");
+        assert_eq!(rejected_key(&["lag=-0.3"]), "lag");
+        assert_eq!(
+            rejected_key(&["perturbation.duration=-1"]),
+            "perturbation.duration"
+        );
+        assert_eq!(
+            rejected_key(&["perturbation.vehicle=55", "perturbation.duration=1"]),
+            "perturbation.vehicle"
+        );
         // A duration within 1e-9 of whole steps is fine: 0.3 / 0.1 is 2.9999...
         assert!(with(&["duration=0.3", "warmup=0"]).is_ok());
     }

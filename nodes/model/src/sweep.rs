@@ -123,7 +123,7 @@ pub fn rows(text: &str, sets: &[String]) -> Result<Vec<Row>, GridError> {
 }
 
 /// The scenario columns of a results file, in order.
-pub const SCENARIO_COLUMNS: [&str; 13] = [
+pub const SCENARIO_COLUMNS: [&str; 18] = [
     "name",
     "strategy",
     "topology.kind",
@@ -137,11 +137,16 @@ pub const SCENARIO_COLUMNS: [&str; 13] = [
     "dt",
     "warmup",
     "seed",
+    "lag",
+    "perturbation.vehicle",
+    "perturbation.at",
+    "perturbation.duration",
+    "perturbation.accel",
 ];
 
 /// A scenario's values for [`SCENARIO_COLUMNS`]. Joined, they identify a
 /// row of a results file, so a resumed sweep skips the rows it has.
-pub fn scenario_columns(s: &Scenario) -> [String; 13] {
+pub fn scenario_columns(s: &Scenario) -> [String; 18] {
     [
         s.name.clone(),
         s.strategy.to_string(),
@@ -156,6 +161,11 @@ pub fn scenario_columns(s: &Scenario) -> [String; 13] {
         s.dt.to_string(),
         s.warmup.to_string(),
         s.seed.to_string(),
+        s.lag.to_string(),
+        s.perturbation.vehicle.to_string(),
+        s.perturbation.at.to_string(),
+        s.perturbation.duration.to_string(),
+        s.perturbation.accel.to_string(),
     ]
 }
 

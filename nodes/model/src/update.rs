@@ -15,12 +15,43 @@ pub const V_MAX: f64 = 33.3;
 /// `a = clamp(u, a_min, a_max)`, `v' = clamp(v + a dt, 0, v_max)`, the
 /// realised acceleration `(v' - v)/dt`, `x' = x + (v + v')/2 dt`.
 pub fn advance(state: Kinematics, command: f64, dt: f64) -> Kinematics {
-    let a = command.clamp(A_MIN, A_MAX);
+    integrate(state, command.clamp(A_MIN, A_MAX), dt)
+}
+
+/// The speed clamp and trapezoidal move under an acceleration `a` that is
+/// already within the limits.
+pub fn integrate(state: Kinematics, a: f64, dt: f64) -> Kinematics {
     let v = (state.v + a * dt).clamp(0.0, V_MAX);
     Kinematics {
         x: state.x + 0.5 * (state.v + v) * dt,
         v,
         a: (v - state.v) / dt,
+    }
+}
+
+/// Actuator lag (MODEL.md section 10): the realised acceleration follows
+/// the clamped command through a first-order lag of time constant `eta`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Lag {
+    /// `1 - exp(-dt / eta)`.
+    factor: f64,
+}
+
+impl Lag {
+    pub fn new(eta: f64, dt: f64) -> Lag {
+        Lag {
+            factor: 1.0 - (-dt / eta).exp(),
+        }
+    }
+
+    /// `a_act = a_prev + (1 - exp(-dt/eta)) (a_cmd - a_prev)`.
+    pub fn apply(&self, previous: f64, command: f64) -> f64 {
+        previous + self.factor * (command - previous)
+    }
+
+    /// One step through the lag: clamp, lag, then the update scheme.
+    pub fn advance(&self, state: Kinematics, command: f64, dt: f64) -> Kinematics {
+        integrate(state, self.apply(state.a, command.clamp(A_MIN, A_MAX)), dt)
     }
 }
 
@@ -82,6 +113,28 @@ mod tests {
             0.1,
         );
         assert_eq!(next.v, 4.5);
+    }
+
+    #[test]
+    fn actuator_lag_by_hand() {
+        // eta = 0.3, dt = 0.1: factor 1 - exp(-1/3) = 0.2834687...
+        // From a_prev = 0 toward a command of 3 (clamped to 1): a = 0.2834687.
+        let lag = Lag::new(0.3, 0.1);
+        let factor = 1.0 - (-1.0f64 / 3.0).exp();
+        assert!((factor - 0.283_468_7).abs() < 1e-7);
+        let next = lag.advance(
+            Kinematics {
+                x: 0.0,
+                v: 10.0,
+                a: 0.0,
+            },
+            3.0,
+            0.1,
+        );
+        assert_eq!(next.v, 10.0 + factor * 0.1);
+        assert!((next.a - factor).abs() < 1e-12);
+        // From a_prev = -2 toward 1: -2 + factor * 3.
+        assert_eq!(lag.apply(-2.0, 1.0), -2.0 + factor * 3.0);
     }
 
     #[test]
