@@ -100,7 +100,7 @@ fn bs_cs_extended_vehicle_is_bit_identical() {
 }
 
 #[test]
-fn cs_platoon_across_the_seam_is_bit_identical() {
+fn cs_platoon_across_the_seam_with_delay_and_loss_is_bit_identical() {
     let base = [
         "strategy=VTG1-CS",
         "vehicles=10",
@@ -108,7 +108,13 @@ fn cs_platoon_across_the_seam_is_bit_identical() {
         "platoon_intensity=0.5",
     ];
     let seed = format!("seed={}", seam_seed(&base));
-    let mut sets = vec![SHORT[0], SHORT[1], seed.as_str()];
+    let mut sets = vec![
+        SHORT[0],
+        SHORT[1],
+        seed.as_str(),
+        "delay_steps=3",
+        "loss=0.2",
+    ];
     sets.extend(base);
     assert_modes_agree(&sets, &["tasks", "workers:2", "processes"]);
 }

@@ -12,6 +12,7 @@ use anyhow::Context;
 use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
 use platoon_model::engine::{Driver, StepRule};
 use platoon_model::run::RunSpec;
+use platoon_model::v2v::Received;
 use platoon_model::Kinematics;
 use tokio::sync::mpsc;
 use zenoh::Session;
@@ -96,9 +97,13 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
         .await
         .map_err(zerr)?;
 
-    let mut own = ring.initial_states()[id as usize];
+    let initial = ring.initial_states();
+    let mut own = initial[id as usize];
     let mut step = 0u64;
-    let mut neighbours = Neighbours::new(entry.reads.clone(), 2);
+    // Two steps in flight, plus the delay's worth of history for V2V values.
+    let link = rule.link;
+    let mut neighbours = Neighbours::new(entry.reads.clone(), link.delay as usize + 2);
+    let mut received = Received::new(entry.inputs.v2v_sources(id), |j| initial[j as usize]);
     let mut tick: Option<u64> = None;
     let mut malformed = 0u64;
     let ended = loop {
@@ -145,13 +150,21 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Resul
             }
         }
         if tick == Some(step) && neighbours.complete(step) {
-            own = rule.next_state(&driver, &ring, step, |j| {
+            let sensed = |j: u32| {
                 if j == id {
                     own
                 } else {
                     neighbours.get(j, step).expect("complete")
                 }
-            });
+            };
+            own = if link.is_ideal() {
+                rule.next_state(&driver, &ring, step, sensed, sensed)
+            } else {
+                received.update(&link, id, step, |j, m| {
+                    neighbours.get(j, m).expect("held for the delay")
+                });
+                rule.next_state(&driver, &ring, step, sensed, |j| received.get(j))
+            };
             step += 1;
             tick = None;
             publisher

@@ -11,6 +11,7 @@ use crate::scenario::Perturbation;
 use crate::scenario::Scenario;
 use crate::update::advance;
 use crate::update::Lag;
+use crate::v2v::{Link, Received};
 use crate::Kinematics;
 
 /// How commands become motion in a run: the update scheme of MODEL.md
@@ -21,6 +22,8 @@ pub struct StepRule {
     pub dt: f64,
     lag: Option<Lag>,
     perturbation: Option<Perturbation>,
+    /// The V2V link (MODEL.md 10).
+    pub link: Link,
 }
 
 impl StepRule {
@@ -29,11 +32,13 @@ impl StepRule {
             dt: scenario.dt,
             lag: (scenario.lag > 0.0).then(|| Lag::new(scenario.lag, scenario.dt)),
             perturbation: (scenario.perturbation.duration > 0.0).then_some(scenario.perturbation),
+            link: Link::new(scenario),
         }
     }
 
     /// One vehicle's step from step k: its command from the step-k states
-    /// (`state(id)`), then the update. Inline and distributed modes share it.
+    /// (`state(id)`) and what it received by V2V (`v2v(id)`), then the
+    /// update. Inline and distributed modes share it.
     #[inline]
     pub fn next_state(
         &self,
@@ -41,6 +46,7 @@ impl StepRule {
         ring: &Ring,
         step: u64,
         state: impl Fn(u32) -> Kinematics,
+        v2v: impl Fn(u32) -> Kinematics,
     ) -> Kinematics {
         let id = vehicle.id;
         let t = step as f64 * self.dt;
@@ -48,7 +54,7 @@ impl StepRule {
             Some(p) if p.vehicle == id && p.at <= t && t < p.at + p.duration => p.accel,
             _ => vehicle
                 .law
-                .acceleration(&vehicle.inputs.situation(id, ring, &state)),
+                .acceleration(&vehicle.inputs.situation(id, ring, &state, v2v)),
         };
         match self.lag {
             Some(lag) if vehicle.lagged => lag.advance(state(id), command, self.dt),
@@ -96,6 +102,10 @@ pub struct Engine {
     states: Vec<Kinematics>,
     next: Vec<Kinematics>,
     step: u64,
+    /// With a delayed or lossy link: the last `delay + 1` steps' states and
+    /// what each vehicle last received.
+    history: Vec<Vec<Kinematics>>,
+    received: Vec<Received>,
 }
 
 impl Engine {
@@ -103,13 +113,27 @@ impl Engine {
     pub fn new(scenario: &Scenario, roster: &Roster) -> Engine {
         let ring = roster.ring();
         let states = ring.initial_states();
+        let rule = StepRule::new(scenario);
+        let (history, received) = if rule.link.is_ideal() {
+            (Vec::new(), Vec::new())
+        } else {
+            let depth = rule.link.delay as usize + 1;
+            let received = roster
+                .vehicles
+                .iter()
+                .map(|v| Received::new(v.inputs.v2v_sources(v.id), |j| states[j as usize]))
+                .collect();
+            (vec![states.clone(); depth], received)
+        };
         Engine {
             ring,
-            rule: StepRule::new(scenario),
+            rule,
             drivers: roster.vehicles.iter().map(Driver::new).collect(),
             next: states.clone(),
             states,
             step: 0,
+            history,
+            received,
         }
     }
 
@@ -125,11 +149,40 @@ impl Engine {
 
     /// Advances every vehicle from step k to k + 1, simultaneously.
     pub fn advance(&mut self) {
+        let k = self.step;
         let states = &self.states;
-        for (driver, next) in self.drivers.iter().zip(self.next.iter_mut()) {
-            *next = self
-                .rule
-                .next_state(driver, &self.ring, self.step, |j| states[j as usize]);
+        if self.history.is_empty() {
+            for (driver, next) in self.drivers.iter().zip(self.next.iter_mut()) {
+                *next = self.rule.next_state(
+                    driver,
+                    &self.ring,
+                    k,
+                    |j| states[j as usize],
+                    |j| states[j as usize],
+                );
+            }
+        } else {
+            let depth = self.history.len() as u64;
+            self.history[(k % depth) as usize].copy_from_slice(states);
+            let history = &self.history;
+            for ((driver, next), received) in self
+                .drivers
+                .iter()
+                .zip(self.next.iter_mut())
+                .zip(self.received.iter_mut())
+            {
+                received.update(&self.rule.link, driver.id, k, |j, m| {
+                    history[(m % depth) as usize][j as usize]
+                });
+                let received = &*received;
+                *next = self.rule.next_state(
+                    driver,
+                    &self.ring,
+                    k,
+                    |j| states[j as usize],
+                    |j| received.get(j),
+                );
+            }
         }
         std::mem::swap(&mut self.states, &mut self.next);
         self.step += 1;
@@ -302,6 +355,35 @@ mod tests {
             "perturbation.accel=-5",
         ]));
         assert!(kicked.figures.min_gap < quiet.figures.min_gap - 1.0);
+    }
+
+    #[test]
+    fn v2v_delay_and_loss_touch_cavs_only() {
+        // Human drivers ignore V2V: a pure-HV ring is the same with any link.
+        let base = [
+            "penetration=0",
+            "density=40",
+            "duration=120",
+            "warmup=60",
+            "perturbation.duration=2",
+            "perturbation.accel=-4",
+        ];
+        let with = |extra: &[&str]| {
+            let mut sets = base.to_vec();
+            sets.extend_from_slice(extra);
+            run(&scenario(&sets))
+        };
+        assert_eq!(with(&[]), with(&["delay_steps=5", "loss=0.3"]));
+        // CS followers read their leader by V2V: delay and loss change them.
+        let cs = ["penetration=0.6", "strategy=VTG1-CS"];
+        let ideal = with(&cs);
+        let delayed = with(&[cs[0], cs[1], "delay_steps=10"]);
+        let lossy = with(&[cs[0], cs[1], "loss=0.5"]);
+        assert_ne!(ideal.figures, delayed.figures);
+        assert_ne!(ideal.figures, lossy.figures);
+        assert_ne!(delayed.figures, lossy.figures);
+        // An explicit zero link is the ideal one, bit for bit.
+        assert_eq!(ideal, with(&[cs[0], cs[1], "delay_steps=0", "loss=0"]));
     }
 
     #[test]

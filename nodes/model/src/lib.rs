@@ -32,6 +32,7 @@ pub mod strategy;
 pub mod sweep;
 pub mod topology;
 pub mod update;
+pub mod v2v;
 
 /// Every vehicle's length `L` (m), MODEL.md section 1.
 pub const VEHICLE_LENGTH: f64 = 5.0;

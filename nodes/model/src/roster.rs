@@ -45,15 +45,31 @@ impl Inputs {
         ids
     }
 
-    /// The situation of vehicle `own` at one step, from the states of that
-    /// step as `state(id)` gives them. Inline and distributed modes both call
-    /// this, so they compute identical commands.
+    /// The vehicles whose states reach `own` by V2V (MODEL.md 10): the
+    /// predecessor (for its acceleration), the leader, the vehicles of the
+    /// gap behind. Sorted, without `own`.
+    pub fn v2v_sources(&self, own: u32) -> Vec<u32> {
+        self.reads(own)
+    }
+
+    /// The situation of vehicle `own` at one step: `sensed(id)` gives the
+    /// states of that step (own state, the predecessor's gap and speed),
+    /// `v2v(id)` what arrived by V2V (the predecessor's acceleration, the
+    /// leader, the gap behind). Inline and distributed modes both call this,
+    /// so they compute identical commands.
     #[inline]
-    pub fn situation(&self, own: u32, ring: &Ring, state: impl Fn(u32) -> Kinematics) -> Situation {
-        let me = state(own);
-        let ahead = state(self.predecessor);
+    pub fn situation(
+        &self,
+        own: u32,
+        ring: &Ring,
+        sensed: impl Fn(u32) -> Kinematics,
+        v2v: impl Fn(u32) -> Kinematics,
+    ) -> Situation {
+        let me = sensed(own);
+        let ahead = sensed(self.predecessor);
+        let position = |id: u32| if id == own { me.x } else { v2v(id).x };
         let leader = self.leader.map(|lead| {
-            let l = state(lead);
+            let l = v2v(lead);
             LeaderView {
                 motion: Motion { v: l.v, a: l.a },
                 distance: ring.distance_ahead(lead, l.x, own, me.x),
@@ -62,13 +78,13 @@ impl Inputs {
         });
         let gap_behind = self
             .gap_behind
-            .map(|b| ring.gap(b.front, state(b.front).x, b.back, state(b.back).x));
+            .map(|b| ring.gap(b.front, position(b.front), b.back, position(b.back)));
         Situation {
             v: me.v,
             gap: ring.gap(self.predecessor, ahead.x, own, me.x),
             predecessor: Motion {
                 v: ahead.v,
-                a: ahead.a,
+                a: v2v(self.predecessor).a,
             },
             leader,
             gap_behind,
@@ -365,9 +381,12 @@ mod tests {
                 a: 0.1 * i as f64,
             })
             .collect();
-        let s = r.vehicles[1]
-            .inputs
-            .situation(1, &ring, |j| states[j as usize]);
+        let s = r.vehicles[1].inputs.situation(
+            1,
+            &ring,
+            |j| states[j as usize],
+            |j| states[j as usize],
+        );
         assert_eq!(s.v, 1.0);
         assert_eq!(s.gap, 10.0 - 5.0);
         assert_eq!(s.predecessor, Motion { v: 0.0, a: 0.0 });

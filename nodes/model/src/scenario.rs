@@ -12,7 +12,7 @@ use crate::VEHICLE_LENGTH;
 
 /// The scenario keys, as the launch file's `[scenario]` table and `--set` name them.
 pub const SCENARIO_KEYS: &str = "name, ring_length, density, vehicles, penetration, \
-    platoon_size, platoon_intensity, strategy, duration, dt, warmup, seed, lag";
+    platoon_size, platoon_intensity, strategy, duration, dt, warmup, seed, lag, delay_steps, loss";
 
 /// Keys of the other tables, set as `table.key`.
 pub const TABLE_KEYS: &str =
@@ -66,6 +66,12 @@ pub struct Scenario {
     /// CAV actuator lag time constant (s); 0 turns it off (MODEL.md 10).
     #[serde(default)]
     pub lag: f64,
+    /// Age of V2V values in steps (MODEL.md 10).
+    #[serde(default)]
+    pub delay_steps: u64,
+    /// Probability that a V2V message is lost, in [0, 1) (MODEL.md 10).
+    #[serde(default)]
+    pub loss: f64,
     /// A command override of one vehicle (MODEL.md 10); off while its duration is 0.
     #[serde(default)]
     pub perturbation: Perturbation,
@@ -102,6 +108,8 @@ impl Default for Scenario {
             seed: 1,
             topology: Topology::Paper,
             lag: 0.0,
+            delay_steps: 0,
+            loss: 0.0,
             perturbation: Perturbation::default(),
         }
     }
@@ -181,6 +189,8 @@ impl Scenario {
                     .ok_or_else(|| bad(key, value, "one of paper, pf, plf, bd, bdl"))?;
             }
             "lag" => self.lag = number(key, value)?,
+            "delay_steps" => self.delay_steps = count(key, value)? as u64,
+            "loss" => self.loss = number(key, value)?,
             "perturbation.vehicle" => self.perturbation.vehicle = count(key, value)?,
             "perturbation.at" => self.perturbation.at = number(key, value)?,
             "perturbation.duration" => self.perturbation.duration = number(key, value)?,
@@ -282,6 +292,12 @@ impl Scenario {
             self.lag,
             "a time constant >= 0 (s; 0 = off)",
         )?;
+        check(
+            (0.0..1.0).contains(&self.loss),
+            "loss",
+            self.loss,
+            "a probability in [0, 1)",
+        )?;
         let p = &self.perturbation;
         check(
             p.at.is_finite() && p.at >= 0.0,
@@ -351,6 +367,12 @@ impl Scenario {
         topology.insert("kind".into(), self.topology.name().into());
         if self.lag > 0.0 {
             scenario.insert("lag".into(), self.lag.into());
+        }
+        if self.delay_steps > 0 {
+            scenario.insert("delay_steps".into(), (self.delay_steps as i64).into());
+        }
+        if self.loss > 0.0 {
+            scenario.insert("loss".into(), self.loss.into());
         }
         let mut file = toml::Table::new();
         file.insert("scenario".into(), scenario.into());
@@ -434,6 +456,8 @@ mod tests {
         s.assign("topology.kind=pf").unwrap();
         s.assign("scenario.vehicles=12").unwrap();
         s.assign("lag=0.3").unwrap();
+        s.assign("delay_steps=3").unwrap();
+        s.assign("loss=0.1").unwrap();
         s.assign("perturbation.vehicle=3").unwrap();
         s.assign("perturbation.duration=2").unwrap();
         s.assign("perturbation.accel=-3").unwrap();
@@ -505,6 +529,8 @@ mod tests {
         assert_eq!(rejected_key(&["dt=fast"]), "dt");
         assert_eq!(rejected_key(&["seed=-3"]), "seed");
         assert_eq!(rejected_key(&["lag=-0.3"]), "lag");
+        assert_eq!(rejected_key(&["loss=1"]), "loss");
+        assert_eq!(rejected_key(&["delay_steps=-1"]), "delay_steps");
         assert_eq!(
             rejected_key(&["perturbation.duration=-1"]),
             "perturbation.duration"

@@ -123,7 +123,7 @@ pub fn rows(text: &str, sets: &[String]) -> Result<Vec<Row>, GridError> {
 }
 
 /// The scenario columns of a results file, in order.
-pub const SCENARIO_COLUMNS: [&str; 18] = [
+pub const SCENARIO_COLUMNS: [&str; 20] = [
     "name",
     "strategy",
     "topology.kind",
@@ -138,6 +138,8 @@ pub const SCENARIO_COLUMNS: [&str; 18] = [
     "warmup",
     "seed",
     "lag",
+    "delay_steps",
+    "loss",
     "perturbation.vehicle",
     "perturbation.at",
     "perturbation.duration",
@@ -146,7 +148,7 @@ pub const SCENARIO_COLUMNS: [&str; 18] = [
 
 /// A scenario's values for [`SCENARIO_COLUMNS`]. Joined, they identify a
 /// row of a results file, so a resumed sweep skips the rows it has.
-pub fn scenario_columns(s: &Scenario) -> [String; 18] {
+pub fn scenario_columns(s: &Scenario) -> [String; 20] {
     [
         s.name.clone(),
         s.strategy.to_string(),
@@ -162,6 +164,8 @@ pub fn scenario_columns(s: &Scenario) -> [String; 18] {
         s.warmup.to_string(),
         s.seed.to_string(),
         s.lag.to_string(),
+        s.delay_steps.to_string(),
+        s.loss.to_string(),
         s.perturbation.vehicle.to_string(),
         s.perturbation.at.to_string(),
         s.perturbation.duration.to_string(),
