@@ -50,6 +50,20 @@ fn main() {
         vehicle_steps / baseline / 1e6,
         baseline
     );
+    // The section-10 extensions on: delayed, lossy V2V and actuator lag.
+    let mut extended = scenario.clone();
+    for set in ["strategy=VTG1-CS", "delay_steps=10", "loss=0.2", "lag=0.3"] {
+        extended.assign(set).unwrap();
+    }
+    let seconds = best_of(5, || {
+        black_box(engine::run(&extended));
+    });
+    println!(
+        "VTG1-CS, delay 10 steps, loss 0.2, lag 0.3 s  {:>7.1} M vehicle-steps/s  ({:.3} s per run, {:.2} x baseline time)",
+        vehicle_steps / seconds / 1e6,
+        seconds,
+        seconds / baseline
+    );
     for name in STRATEGIES {
         let mut s = scenario.clone();
         s.set("strategy", name).unwrap();
