@@ -8,7 +8,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{json, platoon, state_payloads, stderr, with_sets};
+use common::{free_endpoint, json, platoon, state_payloads, stderr, with_sets};
 use platoon_model::composition::Role;
 use platoon_model::roster::Roster;
 use platoon_model::scenario::Scenario;
@@ -139,12 +139,7 @@ fn other_topology_with_lag_and_perturbation_is_bit_identical() {
 #[test]
 fn two_runs_on_one_network_do_not_mix() {
     // Run A listens on a loopback port; run B joins A's network through it.
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = free_endpoint();
     let a_sets = [
         "duration=30",
         "warmup=10",
@@ -254,12 +249,7 @@ fn a_killed_vehicle_stops_the_run_and_leaves_a_readable_recording() {
 
 #[test]
 fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = free_endpoint();
     let sets = ["duration=120", "warmup=10", "vehicles=20"];
     let child = Command::new(env!("CARGO_BIN_EXE_platoon"))
         .args(with_sets(

@@ -5,7 +5,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{json, platoon, stderr, with_sets};
+use common::{assert_bad_input, json, platoon, stderr, with_sets};
 
 fn path_str(path: &Path) -> &str {
     path.to_str().expect("a UTF-8 path")
@@ -87,21 +87,11 @@ fn bad_recordings_are_clear_errors() {
     let not_mcap = dir.path().join("notes.mcap");
     std::fs::write(&not_mcap, "this is not a recording\n").unwrap();
     let output = platoon(&["analyze", path_str(&not_mcap)]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(
-        stderr(&output).contains("not an MCAP file"),
-        "{}",
-        stderr(&output)
-    );
+    assert_bad_input(&output, "not an MCAP file");
 
     let missing = dir.path().join("missing.mcap");
     let output = platoon(&["info", path_str(&missing)]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(
-        stderr(&output).contains("missing.mcap"),
-        "{}",
-        stderr(&output)
-    );
+    assert_bad_input(&output, "missing.mcap");
 
     // An MCAP file of another tool: no scenario inside.
     let foreign = dir.path().join("foreign.mcap");
@@ -127,12 +117,7 @@ fn bad_recordings_are_clear_errors() {
         writer.finish().unwrap();
     }
     let output = platoon(&["analyze", path_str(&foreign)]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(
-        stderr(&output).contains("no `platoon` metadata"),
-        "{}",
-        stderr(&output)
-    );
+    assert_bad_input(&output, "no `platoon` metadata");
 }
 
 #[test]
@@ -329,21 +314,11 @@ fn newer_formats_and_unknown_schemas_are_named() {
     let newer = dir.path().join("newer.mcap");
     hand_made(&newer, "2", "platoon.VehicleState");
     let output = platoon(&["analyze", path_str(&newer)]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(
-        stderr(&output).contains("format version 2 is newer than this program's 1"),
-        "{}",
-        stderr(&output)
-    );
+    assert_bad_input(&output, "format version 2 is newer than this program's 1");
     let unknown = dir.path().join("unknown.mcap");
     hand_made(&unknown, "1", "other.Thing");
     let output = platoon(&["info", path_str(&unknown)]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(
-        stderr(&output).contains("unknown message schema `other.Thing`"),
-        "{}",
-        stderr(&output)
-    );
+    assert_bad_input(&output, "unknown message schema `other.Thing`");
     // A sane hand-made file reads: one state, a summary with one zstd chunk.
     let fine = dir.path().join("fine.mcap");
     hand_made(&fine, "1", "platoon.VehicleState");

@@ -6,7 +6,7 @@ mod common;
 
 use std::process::{Command, Stdio};
 
-use common::{json, platoon, state_payloads, stderr, with_sets};
+use common::{free_endpoint, json, platoon, state_payloads, stderr, with_sets};
 
 const SETS: [&str; 4] = ["duration=20", "warmup=5", "vehicles=10", "strategy=VTG2-CS"];
 
@@ -23,12 +23,7 @@ fn recording_a_replay_gives_back_the_same_payloads() {
         &SETS,
         &["--record", s(&original)],
     )));
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = free_endpoint();
     let copy = dir.path().join("copy.mcap");
     let recorder = Command::new(env!("CARGO_BIN_EXE_platoon"))
         .args([

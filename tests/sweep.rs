@@ -5,7 +5,7 @@ mod common;
 
 use std::path::Path;
 
-use common::{json, platoon, stderr};
+use common::{assert_bad_input, json, platoon, stderr};
 
 const GRID: &str = "[scenario]\nduration = 60\nwarmup = 30\n\
     [[grid]]\nstrategy = [\"CTG-CTG\", \"VTG1-CS\"]\npenetration = [0.4, 1.0]\ndensity = [15, 55]\n\
@@ -180,12 +180,7 @@ fn bad_grids_and_shards_exit_2() {
         "--shard",
         "3/2",
     ]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(
-        stderr(&output).contains("shard `3/2` is invalid"),
-        "{}",
-        stderr(&output)
-    );
+    assert_bad_input(&output, "shard `3/2` is invalid");
     let junk = dir.path().join("junk.csv");
     std::fs::write(&junk, "a,b\n1,2\n").unwrap();
     let output = platoon(&[
@@ -195,12 +190,7 @@ fn bad_grids_and_shards_exit_2() {
         s(&dir.path().join("m.csv")),
         s(&junk),
     ]);
-    assert_eq!(output.status.code(), Some(2));
-    assert!(
-        stderr(&output).contains("is not a platoon results CSV"),
-        "{}",
-        stderr(&output)
-    );
+    assert_bad_input(&output, "is not a platoon results CSV");
 }
 
 #[test]

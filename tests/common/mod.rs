@@ -51,3 +51,23 @@ pub fn state_payloads(path: &Path) -> BTreeMap<u32, Vec<Vec<u8>>> {
     }
     states
 }
+
+/// Asserts a bad-input failure: exit code 2 and `message` on stderr.
+pub fn assert_bad_input(output: &Output, message: &str) {
+    assert_eq!(output.status.code(), Some(2), "{}", stderr(output));
+    assert!(
+        stderr(output).contains(message),
+        "{message:?} not in {}",
+        stderr(output)
+    );
+}
+
+/// A Zenoh endpoint on a free loopback port.
+pub fn free_endpoint() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    format!("tcp/127.0.0.1:{port}")
+}
