@@ -138,7 +138,7 @@ async fn raw_shared(steps: u64) -> f64 {
 
 /// The raw exchange with the vehicles in a second process on `sessions`
 /// client sessions, the clock on a router session here.
-async fn raw_remote(steps: u64, sessions: usize) -> f64 {
+async fn raw_remote(steps: u64, sessions: usize, processes: u32) -> f64 {
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -151,12 +151,24 @@ async fn raw_remote(steps: u64, sessions: usize) -> f64 {
         ..BusOptions::default()
     };
     let session = bus.open().await.unwrap();
-    let mut child = std::process::Command::new(std::env::current_exe().unwrap())
-        .env(CHILD, format!("{endpoint} {sessions} {steps}"))
-        .spawn()
-        .unwrap();
-    let rate = raw_clock(&session, steps, Duration::from_millis(1500)).await;
-    child.wait().unwrap();
+    // Vehicles first..last of each child process, on its `sessions` sessions.
+    let children: Vec<_> = (0..processes)
+        .map(|p| {
+            let (first, last) = (VEHICLES * p / processes, VEHICLES * (p + 1) / processes);
+            std::process::Command::new(std::env::current_exe().unwrap())
+                .env(
+                    CHILD,
+                    format!("{endpoint} {sessions} {steps} {first} {last}"),
+                )
+                .spawn()
+                .unwrap()
+        })
+        .collect();
+    let settle = Duration::from_millis(1500 + 30 * processes as u64);
+    let rate = raw_clock(&session, steps, settle).await;
+    for mut child in children {
+        child.wait().unwrap();
+    }
     session.close().await.unwrap();
     rate
 }
@@ -171,6 +183,10 @@ async fn raw_child(spec: &str) {
         parts[1].parse::<usize>().unwrap(),
         parts[2].parse::<u64>().unwrap(),
     );
+    let (first, last) = (
+        parts[3].parse::<u32>().unwrap(),
+        parts[4].parse::<u32>().unwrap(),
+    );
     let bus = BusOptions {
         mode: Some("client".into()),
         connect: vec![endpoint.to_string()],
@@ -181,15 +197,10 @@ async fn raw_child(spec: &str) {
         opened.push(bus.open().await.unwrap());
     }
     let mut vehicles = Vec::new();
-    for i in 0..VEHICLES {
-        vehicles.push(
-            raw_vehicle(
-                opened[i as usize * sessions / VEHICLES as usize].clone(),
-                i,
-                steps,
-            )
-            .await,
-        );
+    let count = (last - first) as usize;
+    for i in first..last {
+        let session = opened[(i - first) as usize * sessions / count].clone();
+        vehicles.push(raw_vehicle(session, i, steps).await);
     }
     for (_subscribers, task) in vehicles {
         task.await.unwrap();
@@ -242,10 +253,12 @@ fn main() {
     runtime.block_on(async {
         let raw = raw_shared(3000).await;
         println!("raw lockstep, one shared session      {raw:>8.0} steps/s  (the limit)");
-        let raw_two = raw_remote(1000, 1).await;
+        let raw_two = raw_remote(1000, 1, 1).await;
         println!("raw lockstep, vehicles in 2nd process {raw_two:>8.0} steps/s  (the two-process limit)");
-        let raw_clients = raw_remote(300, VEHICLES as usize).await;
-        println!("raw lockstep, 100 client sessions     {raw_clients:>8.0} steps/s  (the many-clients limit)");
+        let raw_clients = raw_remote(300, VEHICLES as usize, 1).await;
+        println!("raw lockstep, 100 client sessions     {raw_clients:>8.0} steps/s  (the many-clients limit, one process)");
+        let raw_processes = raw_remote(200, 1, VEHICLES).await;
+        println!("raw lockstep, 100 client processes    {raw_processes:>8.0} steps/s  (the many-clients limit, a process each)");
         let (tasks, file) = launched(Hosting::Tasks, true, 3000).await;
         let (bytes, messages) = file.unwrap();
         println!(
@@ -258,6 +271,10 @@ fn main() {
         let (workers, _) = launched(Hosting::Workers(2), true, 1000).await;
         println!("launch workers:2, laws + recorder      {workers:>8.0} steps/s  {:.0} % of the two-process limit", 100.0 * workers / raw_two);
         let (processes, _) = launched(Hosting::Processes, true, 200).await;
-        println!("launch processes, laws + recorder      {processes:>8.0} steps/s  {:.0} % of the many-clients limit", 100.0 * processes / raw_clients);
+        println!(
+            "launch processes, laws + recorder      {processes:>8.0} steps/s  {:.0} % of 100 sessions, {:.0} % of 100 processes",
+            100.0 * processes / raw_clients,
+            100.0 * processes / raw_processes
+        );
     });
 }

@@ -36,9 +36,11 @@ fn grace(period: std::time::Duration) -> tokio::time::Instant {
     tokio::time::Instant::now() + period
 }
 
-/// A message for the writer thread: channel index (vehicles 0..N, then the
-/// clock, then control), log time, payload.
-type Write = (usize, u64, Vec<u8>);
+/// Messages for the writer thread: channel index (vehicles 0..N, then the
+/// clock, then control), log time, payload. They travel in batches (all
+/// that arrived while the recorder was busy), so the writer thread wakes
+/// once per batch rather than once per message.
+type Write = Vec<(usize, u64, Vec<u8>)>;
 
 /// Which of the run's topics a sample came on, parsed once in the callback.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -77,9 +79,11 @@ pub async fn run(
         .spawn(move || -> anyhow::Result<u64> {
             let mut writer = writer;
             let mut written = 0u64;
-            for (channel, log_time, payload) in writes {
-                writer.write_to(channels[channel], log_time, &payload)?;
-                written += 1;
+            for batch in writes {
+                for (channel, log_time, payload) in batch {
+                    writer.write_to(channels[channel], log_time, &payload)?;
+                    written += 1;
+                }
             }
             writer.finish()?;
             Ok(written)
@@ -126,10 +130,7 @@ pub async fn run(
     let mut step_zero = 0usize;
     let mut current_step = 0u64;
     let mut malformed = 0u64;
-    let write = |channel: usize, log_time: u64, payload: Vec<u8>| {
-        // The writer thread ends only when this sender drops.
-        let _ = to_writer.send((channel, log_time, payload));
-    };
+    let mut batch: Write = Vec::new();
     // Stop can overtake the last states (they reach the clock and the
     // recorder on different threads), so after Stop or Error the recorder
     // keeps listening until every vehicle's last state is in, or a grace
@@ -143,12 +144,26 @@ pub async fn run(
                 break;
             }
         }
-        let event = match &ending {
-            None => inbox.recv().await,
-            Some((_, deadline)) => match tokio::time::timeout_at(*deadline, inbox.recv()).await {
-                Ok(event) => event,
-                Err(_) => break,
-            },
+        // Hand over what has gathered whenever the inbox runs dry.
+        let event = match inbox.try_recv() {
+            Ok(event) => Some(event),
+            Err(_) => {
+                if !batch.is_empty() {
+                    // The writer thread ends only when the sender drops.
+                    let _ = to_writer.send(std::mem::take(&mut batch));
+                }
+                None
+            }
+        };
+        let event = match (event, &ending) {
+            (Some(event), _) => Some(event),
+            (None, None) => inbox.recv().await,
+            (None, Some((_, deadline))) => {
+                match tokio::time::timeout_at(*deadline, inbox.recv()).await {
+                    Ok(event) => event,
+                    Err(_) => break,
+                }
+            }
         };
         let Some(event) = event else {
             ending.get_or_insert((
@@ -180,7 +195,7 @@ pub async fn run(
                     }
                 }
                 Ok(control) => {
-                    write(control_channel, spec.log_time(current_step), payload);
+                    batch.push((control_channel, spec.log_time(current_step), payload));
                     match control {
                         Control::Stop => ending = Some((Ended::Stopped, grace(GRACE))),
                         Control::Error { message } => {
@@ -195,7 +210,7 @@ pub async fn run(
                 }
             },
             Topic::Clock => match codec::decode::<Tick>(&payload) {
-                Ok(tick) => write(clock_channel, spec.log_time(tick.step), payload),
+                Ok(tick) => batch.push((clock_channel, spec.log_time(tick.step), payload)),
                 Err(e) => {
                     malformed += 1;
                     tracing::warn!("recorder ignored a malformed tick: {e}");
@@ -210,7 +225,7 @@ pub async fn run(
                         }
                         *last = Some(state.step);
                         current_step = current_step.max(state.step);
-                        write(id as usize, spec.log_time(state.step), payload);
+                        batch.push((id as usize, spec.log_time(state.step), payload));
                     }
                 }
                 Ok(_) | Err(_) => {
@@ -224,6 +239,9 @@ pub async fn run(
     let ended = ending.map_or(Ended::Aborted("the session closed".into()), |(ended, _)| {
         ended
     });
+    if !batch.is_empty() {
+        let _ = to_writer.send(batch);
+    }
     drop(to_writer);
     let messages = writer_thread
         .join()
