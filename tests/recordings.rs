@@ -95,27 +95,7 @@ fn bad_recordings_are_clear_errors() {
 
     // An MCAP file of another tool: no scenario inside.
     let foreign = dir.path().join("foreign.mcap");
-    {
-        let mut writer = mcap::Writer::new(std::io::BufWriter::new(
-            std::fs::File::create(&foreign).unwrap(),
-        ))
-        .unwrap();
-        let channel = writer
-            .add_channel(0, "/imu", "json", &Default::default())
-            .unwrap();
-        writer
-            .write_to_known_channel(
-                &mcap::records::MessageHeader {
-                    channel_id: channel,
-                    sequence: 0,
-                    log_time: 0,
-                    publish_time: 0,
-                },
-                b"{}",
-            )
-            .unwrap();
-        writer.finish().unwrap();
-    }
+    hand_made(&foreign, None, "imu.Reading");
     let output = platoon(&["analyze", path_str(&foreign)]);
     assert_bad_input(&output, "no `platoon` metadata");
 }
@@ -261,9 +241,9 @@ print(states, "platoon" in meta, meta["platoon"]["format_version"])
     assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "204 True 1");
 }
 
-/// An MCAP file with `platoon` metadata of the given format version and one
-/// channel of the given schema.
-fn hand_made(path: &Path, version: &str, schema: &str) {
+/// An MCAP file with `platoon` metadata of the given format version (none
+/// for a file of another tool) and one channel of the given schema.
+fn hand_made(path: &Path, version: Option<&str>, schema: &str) {
     let scenario = platoon_model::scenario::Scenario::default();
     let roster = platoon_model::roster::Roster::build(&scenario);
     let mut writer = mcap::Writer::new(std::io::BufWriter::new(
@@ -271,7 +251,7 @@ fn hand_made(path: &Path, version: &str, schema: &str) {
     ))
     .unwrap();
     let metadata = [
-        ("format_version", version.to_string()),
+        ("format_version", version.unwrap_or_default().to_string()),
         ("run", "r".to_string()),
         ("scenario", serde_json::to_string(&scenario).unwrap()),
         ("roster", serde_json::to_string(&roster).unwrap()),
@@ -279,12 +259,14 @@ fn hand_made(path: &Path, version: &str, schema: &str) {
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
     .collect();
-    writer
-        .write_metadata(&mcap::records::Metadata {
-            name: "platoon".into(),
-            metadata,
-        })
-        .unwrap();
+    if version.is_some() {
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "platoon".into(),
+                metadata,
+            })
+            .unwrap();
+    }
     let schema = writer.add_schema(schema, "platoon-layout", b"").unwrap();
     let channel = writer
         .add_channel(
@@ -312,16 +294,16 @@ fn hand_made(path: &Path, version: &str, schema: &str) {
 fn newer_formats_and_unknown_schemas_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let newer = dir.path().join("newer.mcap");
-    hand_made(&newer, "2", "platoon.VehicleState");
+    hand_made(&newer, Some("2"), "platoon.VehicleState");
     let output = platoon(&["analyze", path_str(&newer)]);
     assert_bad_input(&output, "format version 2 is newer than this program's 1");
     let unknown = dir.path().join("unknown.mcap");
-    hand_made(&unknown, "1", "other.Thing");
+    hand_made(&unknown, Some("1"), "other.Thing");
     let output = platoon(&["info", path_str(&unknown)]);
     assert_bad_input(&output, "unknown message schema `other.Thing`");
     // A sane hand-made file reads: one state, a summary with one zstd chunk.
     let fine = dir.path().join("fine.mcap");
-    hand_made(&fine, "1", "platoon.VehicleState");
+    hand_made(&fine, Some("1"), "platoon.VehicleState");
     let output = platoon(&["info", path_str(&fine)]);
     assert!(output.status.success(), "{}", stderr(&output));
     assert!(String::from_utf8_lossy(&output.stdout).contains("1 chunks, zstd"));
