@@ -250,7 +250,8 @@ fn a_killed_vehicle_stops_the_run_and_leaves_a_readable_recording() {
 #[test]
 fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
     let endpoint = free_endpoint();
-    let sets = ["duration=120", "warmup=10", "vehicles=20"];
+    // Long enough (36 000 steps) that the client below joins mid-run.
+    let sets = ["duration=3600", "warmup=10", "vehicles=20"];
     let child = Command::new(env!("CARGO_BIN_EXE_platoon"))
         .args(with_sets(
             "launch",
@@ -297,7 +298,10 @@ fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
             .declare_subscriber("platoon/garbage-test/vehicle/3/state")
             .await
             .unwrap();
-        states.recv_async().await.unwrap();
+        tokio::time::timeout(Duration::from_secs(60), states.recv_async())
+            .await
+            .expect("a state of the run within a minute")
+            .unwrap();
         for key in [
             "platoon/garbage-test/vehicle/3/state",
             "platoon/garbage-test/clock",

@@ -83,42 +83,54 @@ pub async fn lockstep_publisher(
         .map_err(zerr)
 }
 
+/// Subscribes to `key`, calling `handle` with each sample's key and payload.
+/// The callback runs on Zenoh's receiving thread, or, inside one session, on
+/// the publisher's thread: it must not wait for anything but a publication.
+pub async fn on_sample(
+    session: &Session,
+    key: String,
+    handle: impl Fn(&str, &[u8]) + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    session
+        .declare_subscriber(key)
+        .callback(move |sample: Sample| {
+            let payload = sample.payload().to_bytes();
+            handle(sample.key_expr().as_str(), &payload);
+        })
+        .await
+        .map_err(zerr)
+}
+
 /// Subscribes to `key`, forwarding each sample's key and payload into
-/// `events` through `map`. The callback runs on Zenoh's thread (or the
-/// publisher's, in one session), so it only decodes and forwards.
+/// `events` through `map`, for nodes that do their work in a task.
 pub async fn forward<E: Send + 'static>(
     session: &Session,
     key: String,
     events: UnboundedSender<E>,
     map: impl Fn(&str, &[u8]) -> Option<E> + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
-    session
-        .declare_subscriber(key)
-        .callback(move |sample: Sample| {
-            let payload = sample.payload().to_bytes();
-            if let Some(event) = map(sample.key_expr().as_str(), &payload) {
-                // A closed channel means the node is done: nothing to deliver.
-                let _ = events.send(event);
-            }
-        })
-        .await
-        .map_err(zerr)
+    on_sample(session, key, move |key, payload| {
+        if let Some(event) = map(key, payload) {
+            // A closed channel means the node is done: nothing to deliver.
+            let _ = events.send(event);
+        }
+    })
+    .await
 }
 
-/// Watches liveliness tokens under `key` and forwards, through `map`, the
-/// key of each token that disappears (a node that left or died).
-pub async fn on_departure<E: Send + 'static>(
+/// Watches liveliness tokens under `key` and calls `departed` with the key
+/// of each token that disappears (a node that left or died).
+pub async fn on_departure(
     session: &Session,
     key: String,
-    events: UnboundedSender<E>,
-    map: impl Fn(&str) -> E + Send + Sync + 'static,
+    departed: impl Fn(&str) + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
     session
         .liveliness()
         .declare_subscriber(key)
         .callback(move |sample: Sample| {
             if sample.kind() == SampleKind::Delete {
-                let _ = events.send(map(sample.key_expr().as_str()));
+                departed(sample.key_expr().as_str());
             }
         })
         .await

@@ -98,14 +98,11 @@ pub async fn run(
     )
     .await?;
     let prefix = topics::alive(run, "");
-    let _presence = on_departure(
-        session,
-        topics::alive_all(run),
-        events.clone(),
-        move |key| Event::Left(key.strip_prefix(&prefix).unwrap_or("?").to_string()),
-    )
+    let _presence = on_departure(session, topics::alive_all(run), move |key| {
+        let node = key.strip_prefix(&prefix).unwrap_or("?").to_string();
+        let _ = events.send(Event::Left(node));
+    })
     .await?;
-    drop(events);
     let _token = session
         .liveliness()
         .declare_token(topics::alive(run, "clock"))

@@ -111,14 +111,10 @@ pub async fn run(
         },
     )
     .await?;
-    let _clock_watch = on_departure(
-        &session,
-        topics::alive(run, "clock"),
-        events.clone(),
-        |_| Event::ClockLeft,
-    )
+    let _clock_watch = on_departure(&session, topics::alive(run, "clock"), move |_| {
+        let _ = events.send(Event::ClockLeft);
+    })
     .await?;
-    drop(events);
     let ready = lockstep_publisher(&session, topics::ready(run)).await?;
     let _token = session
         .liveliness()

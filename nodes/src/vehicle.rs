@@ -5,19 +5,30 @@
 //! it steps its law with [`StepRule::next_state`] (the inline engine's) and
 //! publishes its step-(k+1) state. It never sees another vehicle's state
 //! except through the bus.
+//!
+//! The vehicle steps inside Zenoh's subscriber callbacks, as zenoh's own
+//! `z_pong` answers its pings: a step is a few microseconds of arithmetic and
+//! one publication, and handing each message to a task would add a thread
+//! wake-up per message to the lockstep's critical path (in a process of its
+//! own, that doubled the time of a step). The callbacks share one
+//! [`Vehicle`] behind a mutex, which is never held while publishing: inside
+//! one session a publication runs its subscribers' callbacks on the spot, and
+//! a neighbour's callback may publish back to this vehicle.
 
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
 use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
 use platoon_model::engine::{Driver, StepRule};
+use platoon_model::ring::Ring;
 use platoon_model::run::RunSpec;
 use platoon_model::v2v::Received;
 use platoon_model::Kinematics;
-use tokio::sync::mpsc;
-use zenoh::Session;
+use tokio::sync::watch;
+use zenoh::pubsub::Publisher;
+use zenoh::{Session, Wait};
 
-use crate::bus::{forward, lockstep_publisher, on_departure, zerr};
+use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
 use crate::neighbours::Neighbours;
 use crate::vehicle_node;
 
@@ -30,6 +41,7 @@ pub enum Ended {
     Aborted(String),
 }
 
+/// A message that reached the vehicle.
 enum Event {
     State(VehicleState),
     Tick(Tick),
@@ -38,7 +50,7 @@ enum Event {
     Malformed(String),
 }
 
-fn decode_event(key: &str, payload: &[u8]) -> Option<Event> {
+fn decode_event(key: &str, payload: &[u8]) -> Event {
     let decoded = if key.ends_with("/state") {
         codec::decode(payload).map(Event::State)
     } else if key.ends_with("/clock") {
@@ -46,134 +58,290 @@ fn decode_event(key: &str, payload: &[u8]) -> Option<Event> {
     } else {
         codec::decode(payload).map(Event::Control)
     };
-    Some(decoded.unwrap_or_else(|e| Event::Malformed(format!("{key}: {e}"))))
+    decoded.unwrap_or_else(|e| Event::Malformed(format!("{key}: {e}")))
 }
 
-/// Runs vehicle `id` of `spec` on `session` until the run stops.
-pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Result<Ended> {
-    let run = spec.run.as_str();
-    let entry = spec
-        .roster
-        .vehicles
-        .get(id as usize)
-        .with_context(|| format!("vehicle {id} is not in the roster of run {run}"))?
-        .clone();
-    let driver = Driver::new(&entry);
-    let rule = StepRule::new(&spec.scenario);
-    let ring = spec.roster.ring();
+/// What the vehicle answers to one event.
+#[derive(Debug, Default, PartialEq)]
+struct Answer {
+    /// A state to publish (step 0 on Hello, step k+1 after tick k).
+    state: Option<VehicleState>,
+    /// Whether to tell the clock this vehicle is ready.
+    ready: bool,
+    /// The run ended for this vehicle.
+    ended: Option<Ended>,
+}
 
-    let (events, mut inbox) = mpsc::unbounded_channel();
-    let mut subscriptions = Vec::new();
-    for &j in &entry.reads {
-        subscriptions.push(
-            forward(
-                &session,
-                topics::vehicle_state(run, j),
-                events.clone(),
-                decode_event,
-            )
-            .await?,
-        );
+/// One vehicle's state machine, free of I/O: events in, answers out.
+struct Vehicle {
+    id: u32,
+    spec: Arc<RunSpec>,
+    driver: Driver,
+    rule: StepRule,
+    ring: Ring,
+    own: Kinematics,
+    step: u64,
+    tick: Option<u64>,
+    neighbours: Neighbours,
+    received: Received,
+    malformed: u64,
+}
+
+impl Vehicle {
+    fn new(spec: Arc<RunSpec>, id: u32) -> anyhow::Result<Vehicle> {
+        let entry = spec
+            .roster
+            .vehicles
+            .get(id as usize)
+            .with_context(|| format!("vehicle {id} is not in the roster of run {}", spec.run))?
+            .clone();
+        let rule = StepRule::new(&spec.scenario);
+        let ring = spec.roster.ring();
+        let initial = ring.initial_states();
+        // Two steps in flight, plus the delay's worth of history for V2V values.
+        let depth = rule.link.delay as usize + 2;
+        Ok(Vehicle {
+            id,
+            driver: Driver::new(&entry),
+            own: initial[id as usize],
+            step: 0,
+            tick: None,
+            neighbours: Neighbours::new(entry.reads.clone(), depth),
+            received: Received::new(entry.inputs.v2v_sources(id), |j| initial[j as usize]),
+            malformed: 0,
+            rule,
+            ring,
+            spec,
+        })
     }
-    subscriptions.push(forward(&session, topics::clock(run), events.clone(), decode_event).await?);
-    subscriptions
-        .push(forward(&session, topics::control(run), events.clone(), decode_event).await?);
-    let clock_watch = on_departure(
-        &session,
-        topics::alive(run, "clock"),
-        events.clone(),
-        |_| Event::ClockLeft,
-    )
-    .await?;
-    drop(events);
-    let publisher = lockstep_publisher(&session, topics::vehicle_state(run, id)).await?;
-    let ready = lockstep_publisher(&session, topics::ready(run)).await?;
-    let ready_message = codec::encode(&Ready {
-        node: vehicle_node(id),
-    });
-    let _token = session
-        .liveliness()
-        .declare_token(topics::alive(run, &vehicle_node(id)))
-        .await
-        .map_err(zerr)?;
 
-    let initial = ring.initial_states();
-    let mut own = initial[id as usize];
-    let mut step = 0u64;
-    // Two steps in flight, plus the delay's worth of history for V2V values.
-    let link = rule.link;
-    let mut neighbours = Neighbours::new(entry.reads.clone(), link.delay as usize + 2);
-    let mut received = Received::new(entry.inputs.v2v_sources(id), |j| initial[j as usize]);
-    let mut tick: Option<u64> = None;
-    let mut malformed = 0u64;
-    let ended = loop {
-        let Some(event) = inbox.recv().await else {
-            break Ended::Aborted("the session closed".into());
-        };
+    fn handle(&mut self, event: Event) -> Answer {
+        let mut answer = Answer::default();
         match event {
             Event::State(s) => {
-                neighbours.insert(
-                    s.id,
-                    s.step,
-                    Kinematics {
-                        x: s.x,
-                        v: s.v,
-                        a: s.a,
-                    },
-                );
+                let state = Kinematics {
+                    x: s.x,
+                    v: s.v,
+                    a: s.a,
+                };
+                self.neighbours.insert(s.id, s.step, state);
             }
-            Event::Tick(t) => tick = Some(t.step),
-            Event::Control(Control::Hello) if step == 0 => {
-                publisher
-                    .put(codec::encode(&spec.state_message(id, 0, own)))
-                    .await
-                    .map_err(zerr)?;
-                if neighbours.complete(0) {
-                    ready.put(ready_message.clone()).await.map_err(zerr)?;
-                }
+            Event::Tick(t) => self.tick = Some(t.step),
+            Event::Control(Control::Hello) if self.step == 0 => {
+                answer.state = Some(self.spec.state_message(self.id, 0, self.own));
+                answer.ready = self.neighbours.complete(0);
             }
             Event::Control(Control::Hello | Control::Start { .. }) => {}
-            Event::Control(Control::Stop) => break Ended::Stopped,
-            Event::Control(Control::Error { message }) => break Ended::Aborted(message),
+            Event::Control(Control::Stop) => answer.ended = Some(Ended::Stopped),
+            Event::Control(Control::Error { message }) => {
+                answer.ended = Some(Ended::Aborted(message))
+            }
             // The clock's token may vanish before its Stop arrives.
-            Event::ClockLeft if step == spec.scenario.steps() => break Ended::Stopped,
+            Event::ClockLeft if self.step == self.spec.scenario.steps() => {
+                answer.ended = Some(Ended::Stopped)
+            }
             Event::ClockLeft => {
-                break Ended::Aborted(format!("the clock left the run at step {step}"))
+                let step = self.step;
+                answer.ended = Some(Ended::Aborted(format!(
+                    "the clock left the run at step {step}"
+                )))
             }
             Event::Malformed(what) => {
-                malformed += 1;
+                self.malformed += 1;
                 tracing::warn!(
-                    vehicle = id,
-                    malformed,
+                    vehicle = self.id,
+                    malformed = self.malformed,
                     "ignored a malformed message: {what}"
                 );
             }
         }
-        if tick == Some(step) && neighbours.complete(step) {
-            let sensed = |j: u32| {
-                if j == id {
-                    own
-                } else {
-                    neighbours.get(j, step).expect("complete")
-                }
-            };
-            own = if link.is_ideal() {
-                rule.next_state(&driver, &ring, step, sensed, sensed)
-            } else {
-                received.update(&link, id, step, |j, m| {
-                    neighbours.get(j, m).expect("held for the delay")
-                });
-                rule.next_state(&driver, &ring, step, sensed, |j| received.get(j))
-            };
-            step += 1;
-            tick = None;
-            publisher
-                .put(codec::encode(&spec.state_message(id, step, own)))
-                .await
-                .map_err(zerr)?;
+        if self.tick == Some(self.step) && self.neighbours.complete(self.step) {
+            self.advance();
+            answer.state = Some(self.spec.state_message(self.id, self.step, self.own));
         }
+        answer
+    }
+
+    /// Steps the law from the complete step-k states to step k+1.
+    fn advance(&mut self) {
+        let (id, step, own) = (self.id, self.step, self.own);
+        let neighbours = &self.neighbours;
+        let sensed = |j: u32| {
+            if j == id {
+                own
+            } else {
+                neighbours.get(j, step).expect("complete")
+            }
+        };
+        let link = self.rule.link;
+        self.own = if link.is_ideal() {
+            self.rule
+                .next_state(&self.driver, &self.ring, step, sensed, sensed)
+        } else {
+            self.received.update(&link, id, step, |j, m| {
+                neighbours.get(j, m).expect("held for the delay")
+            });
+            let received = &self.received;
+            self.rule
+                .next_state(&self.driver, &self.ring, step, sensed, |j| received.get(j))
+        };
+        self.step += 1;
+        self.tick = None;
+    }
+}
+
+/// The vehicle on the bus: its state machine, its publishers, and where the
+/// end of its run is announced.
+struct Node {
+    vehicle: Mutex<Vehicle>,
+    publisher: Publisher<'static>,
+    ready: Publisher<'static>,
+    ready_message: Vec<u8>,
+    ended: watch::Sender<Option<Ended>>,
+}
+
+impl Node {
+    /// Runs on Zenoh's callback thread: steps the vehicle under the lock,
+    /// publishes after releasing it.
+    fn deliver(&self, event: Event) {
+        let answer = self
+            .vehicle
+            .lock()
+            .expect("a vehicle step panicked")
+            .handle(event);
+        let mut published = Ok(());
+        if let Some(state) = answer.state {
+            published = self.publisher.put(codec::encode(&state)).wait();
+        }
+        if answer.ready && published.is_ok() {
+            published = self.ready.put(self.ready_message.clone()).wait();
+        }
+        let ended = match published {
+            Err(e) => Some(Ended::Aborted(format!("publishing failed: {e}"))),
+            Ok(()) => answer.ended,
+        };
+        if let Some(ended) = ended {
+            // The first end counts.
+            self.ended.send_if_modified(|slot| {
+                let first = slot.is_none();
+                if first {
+                    *slot = Some(ended);
+                }
+                first
+            });
+        }
+    }
+}
+
+/// Runs vehicle `id` of `spec` on `session` until the run stops.
+pub async fn run(session: Session, spec: Arc<RunSpec>, id: u32) -> anyhow::Result<Ended> {
+    let run = spec.run.clone();
+    let vehicle = Vehicle::new(spec.clone(), id)?;
+    let reads = spec.roster.vehicles[id as usize].reads.clone();
+    let (ended, mut end) = watch::channel(None);
+    let node = Arc::new(Node {
+        vehicle: Mutex::new(vehicle),
+        publisher: lockstep_publisher(&session, topics::vehicle_state(&run, id)).await?,
+        ready: lockstep_publisher(&session, topics::ready(&run)).await?,
+        ready_message: codec::encode(&Ready {
+            node: vehicle_node(id),
+        }),
+        ended,
+    });
+    let keys = reads
+        .iter()
+        .map(|&j| topics::vehicle_state(&run, j))
+        .chain([topics::clock(&run), topics::control(&run)]);
+    let mut subscriptions = Vec::new();
+    for key in keys {
+        let node = node.clone();
+        let subscription = on_sample(&session, key, move |key, payload| {
+            node.deliver(decode_event(key, payload))
+        });
+        subscriptions.push(subscription.await?);
+    }
+    let clock_watch = {
+        let node = node.clone();
+        on_departure(&session, topics::alive(&run, "clock"), move |_| {
+            node.deliver(Event::ClockLeft)
+        })
+        .await?
+    };
+    // Only the callbacks hold the node now: when the session closes and drops
+    // them, the end channel closes too.
+    drop(node);
+    let _token = session
+        .liveliness()
+        .declare_token(topics::alive(&run, &vehicle_node(id)))
+        .await
+        .map_err(zerr)?;
+    let ended = match end.wait_for(Option::is_some).await {
+        Ok(ended) => ended.clone().expect("waited for an end"),
+        Err(_) => Ended::Aborted("the session closed".into()),
     };
     drop(subscriptions);
     drop(clock_watch);
     Ok(ended)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use platoon_model::scenario::Scenario;
+
+    fn vehicle() -> Vehicle {
+        let mut scenario = Scenario::default();
+        scenario.vehicles = Some(10);
+        scenario.duration = 1.0;
+        scenario.warmup = 0.0;
+        scenario.validate().unwrap();
+        Vehicle::new(Arc::new(RunSpec::new("t", scenario, "")), 3).unwrap()
+    }
+
+    fn state_of(spec: &RunSpec, id: u32, step: u64) -> Event {
+        let initial = spec.roster.ring().initial_states();
+        Event::State(spec.state_message(id, step, initial[id as usize]))
+    }
+
+    #[test]
+    fn steps_once_it_holds_the_tick_and_every_state_it_reads() {
+        let mut v = vehicle();
+        let spec = v.spec.clone();
+        let reads = spec.roster.vehicles[3].reads.clone();
+        assert!(!reads.is_empty());
+        // Hello before the neighbours' states: the step-0 state, not ready.
+        let hello = v.handle(Event::Control(Control::Hello));
+        assert_eq!(hello.state.as_ref().map(|s| s.step), Some(0));
+        assert!(!hello.ready);
+        // The tick alone does not step: the neighbours' states are missing.
+        let tick = Event::Tick(Tick { step: 0, t: 0.0 });
+        assert_eq!(v.handle(tick), Answer::default());
+        let (last, others) = reads.split_last().unwrap();
+        for &j in others {
+            assert_eq!(v.handle(state_of(&spec, j, 0)), Answer::default());
+        }
+        let stepped = v.handle(state_of(&spec, *last, 0));
+        let state = stepped.state.expect("the step-1 state");
+        assert_eq!((state.id, state.step), (3, 1));
+        assert_eq!(state.t, spec.scenario.time(1));
+        // A Hello after the start is ignored; Stop ends the run.
+        assert_eq!(v.handle(Event::Control(Control::Hello)), Answer::default());
+        let stop = v.handle(Event::Control(Control::Stop));
+        assert_eq!(stop.ended, Some(Ended::Stopped));
+    }
+
+    #[test]
+    fn the_clock_leaving_mid_run_aborts_and_malformed_messages_are_counted() {
+        let mut v = vehicle();
+        assert_eq!(
+            v.handle(decode_event("platoon/t/clock", &[1, 2])),
+            Answer::default()
+        );
+        assert_eq!(v.malformed, 1);
+        let left = v.handle(Event::ClockLeft);
+        assert_eq!(
+            left.ended,
+            Some(Ended::Aborted("the clock left the run at step 0".into()))
+        );
+    }
 }
