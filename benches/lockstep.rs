@@ -1,7 +1,9 @@
 //! Lockstep throughput on Zenoh against the raw exchange measured in the same
 //! run: 100 vehicles, each waiting for its predecessor's state of the step
 //! and publishing a 44-byte state on every tick, with a clock barrier; no law,
-//! no recorder, one shared session. Then the real launcher (laws on) in
+//! no recorder. The raw limits of the issue first (each vehicle a task fed by
+//! a channel, Zenoh's default runtimes), then the same exchange stepped in
+//! Zenoh's callbacks as the nodes do, then the real launcher (laws on) in
 //! `tasks` with and without the recorder, `workers:2` and `processes`.
 //!
 //! `cargo bench --bench lockstep`
@@ -13,7 +15,7 @@ use std::time::{Duration, Instant};
 use platoon_launch::{Hosting, LaunchOptions};
 use platoon_model::run::RunSpec;
 use platoon_model::scenario::Scenario;
-use platoon_nodes::bus::{forward, lockstep_publisher, BusOptions};
+use platoon_nodes::bus::{forward, lockstep_publisher, on_sample, BusOptions, ONE_THREAD_RUNTIME};
 use platoon_nodes::clock::ClockOptions;
 use tokio::sync::mpsc;
 
@@ -29,16 +31,114 @@ fn state_payload(id: u32, step: u64) -> Vec<u8> {
     payload
 }
 
+/// How a raw vehicle does its work.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Style {
+    /// The callbacks forward into a channel, a task steps (ZENOH-NOTES.md).
+    Task,
+    /// The callbacks step and publish (the nodes; zenoh's `z_pong`), and a
+    /// process of vehicles runs Zenoh on one thread.
+    Callback,
+}
+
+/// A raw vehicle's subscriptions and the end of its run.
+type RawVehicle = (
+    Vec<zenoh::pubsub::Subscriber<()>>,
+    tokio::sync::oneshot::Receiver<()>,
+);
+
 /// One raw vehicle: on tick k, once it holds its predecessor's step-k state,
 /// publishes its step-(k+1) state. No law.
-async fn raw_vehicle(
-    session: zenoh::Session,
+async fn raw_vehicle(session: zenoh::Session, i: u32, steps: u64, style: Style) -> RawVehicle {
+    match style {
+        Style::Task => raw_vehicle_task(session, i, steps).await,
+        Style::Callback => raw_vehicle_callback(session, i, steps).await,
+    }
+}
+
+/// The raw vehicle's state: what it answers to a tick (`true`) or a
+/// predecessor's state (`false`) of step `s`.
+struct Raw {
     i: u32,
     steps: u64,
-) -> (
-    Vec<zenoh::pubsub::Subscriber<()>>,
-    tokio::task::JoinHandle<()>,
-) {
+    tick: Option<u64>,
+    have: u64,
+    step: u64,
+    done: Option<tokio::sync::oneshot::Sender<()>>,
+}
+
+impl Raw {
+    fn new(i: u32, steps: u64, done: tokio::sync::oneshot::Sender<()>) -> Raw {
+        let (tick, have, step, done) = (None, 0, 0, Some(done));
+        Raw {
+            i,
+            steps,
+            tick,
+            have,
+            step,
+            done,
+        }
+    }
+
+    fn handle(&mut self, is_tick: bool, s: u64) -> Option<Vec<u8>> {
+        let mut out = None;
+        match (is_tick, s) {
+            (true, HELLO) if self.step == 0 => out = Some(state_payload(self.i, 0)),
+            (true, s) => self.tick = Some(s),
+            (false, s) => self.have = self.have.max(s + 1),
+        }
+        if self.tick == Some(self.step) && self.have > self.step {
+            self.step += 1;
+            self.tick = None;
+            out = Some(state_payload(self.i, self.step));
+            if self.step == self.steps {
+                let _ = self.done.take().map(|done| done.send(()));
+            }
+        }
+        out
+    }
+}
+
+fn decode_tick(payload: &[u8]) -> u64 {
+    u64::from_le_bytes(payload[0..8].try_into().unwrap())
+}
+
+fn decode_step(payload: &[u8]) -> u64 {
+    u64::from_le_bytes(payload[4..12].try_into().unwrap())
+}
+
+async fn raw_vehicle_callback(session: zenoh::Session, i: u32, steps: u64) -> RawVehicle {
+    use std::sync::Mutex;
+    use zenoh::Wait;
+    let pred = (i + VEHICLES - 1) % VEHICLES;
+    let publisher = lockstep_publisher(&session, format!("raw/state/{i}"))
+        .await
+        .unwrap();
+    let (done, finished) = tokio::sync::oneshot::channel();
+    let raw = Mutex::new(Raw::new(i, steps, done));
+    let node = Arc::new(move |is_tick: bool, s: u64| {
+        let out = raw.lock().unwrap().handle(is_tick, s);
+        if let Some(payload) = out {
+            publisher.put(payload).wait().unwrap();
+        }
+    });
+    let on_state = node.clone();
+    let keep = vec![
+        on_sample(&session, format!("raw/state/{pred}"), move |_, p| {
+            on_state(false, decode_step(p))
+        })
+        .await
+        .unwrap(),
+        on_sample(&session, "raw/tick".into(), move |_, p| {
+            node(true, decode_tick(p))
+        })
+        .await
+        .unwrap(),
+    ];
+    (keep, finished)
+}
+
+async fn raw_vehicle_task(session: zenoh::Session, i: u32, steps: u64) -> RawVehicle {
     let pred = (i + VEHICLES - 1) % VEHICLES;
     let (events, mut inbox) = mpsc::unbounded_channel::<(bool, u64)>();
     let keep = vec![
@@ -46,12 +146,12 @@ async fn raw_vehicle(
             &session,
             format!("raw/state/{pred}"),
             events.clone(),
-            |_, p| Some((false, u64::from_le_bytes(p[4..12].try_into().unwrap()))),
+            |_, p| Some((false, decode_step(p))),
         )
         .await
         .unwrap(),
         forward(&session, "raw/tick".into(), events, |_, p| {
-            Some((true, u64::from_le_bytes(p[0..8].try_into().unwrap())))
+            Some((true, decode_tick(p)))
         })
         .await
         .unwrap(),
@@ -59,25 +159,19 @@ async fn raw_vehicle(
     let publisher = lockstep_publisher(&session, format!("raw/state/{i}"))
         .await
         .unwrap();
-    let task = tokio::spawn(async move {
-        let (mut tick, mut have, mut step) = (None, 0u64, 0u64);
+    let (done, finished) = tokio::sync::oneshot::channel();
+    tokio::spawn(async move {
+        let mut raw = Raw::new(i, steps, done);
         while let Some((is_tick, s)) = inbox.recv().await {
-            match (is_tick, s) {
-                (true, HELLO) if step == 0 => publisher.put(state_payload(i, 0)).await.unwrap(),
-                (true, s) => tick = Some(s),
-                (false, s) => have = have.max(s + 1),
+            if let Some(payload) = raw.handle(is_tick, s) {
+                publisher.put(payload).await.unwrap();
             }
-            if tick == Some(step) && have > step {
-                step += 1;
-                tick = None;
-                publisher.put(state_payload(i, step)).await.unwrap();
-            }
-            if step == steps {
+            if raw.step == steps {
                 break;
             }
         }
     });
-    (keep, task)
+    (keep, finished)
 }
 
 /// The clock of the raw exchange: Hello until every step-0 state is in (and
@@ -124,11 +218,11 @@ async fn raw_clock(session: &zenoh::Session, steps: u64, settle: Duration) -> f6
 }
 
 /// The raw exchange on one shared session: steps per second.
-async fn raw_shared(steps: u64) -> f64 {
+async fn raw_shared(steps: u64, style: Style) -> f64 {
     let session = BusOptions::default().open().await.unwrap();
     let mut keep = Vec::new();
     for i in 0..VEHICLES {
-        keep.push(raw_vehicle(session.clone(), i, steps).await);
+        keep.push(raw_vehicle(session.clone(), i, steps, style).await);
     }
     let rate = raw_clock(&session, steps, Duration::ZERO).await;
     drop(keep);
@@ -138,7 +232,7 @@ async fn raw_shared(steps: u64) -> f64 {
 
 /// The raw exchange with the vehicles in a second process on `sessions`
 /// client sessions, the clock on a router session here.
-async fn raw_remote(steps: u64, sessions: usize, processes: u32) -> f64 {
+async fn raw_remote(steps: u64, sessions: usize, processes: u32, style: Style) -> f64 {
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .unwrap()
         .local_addr()
@@ -155,13 +249,12 @@ async fn raw_remote(steps: u64, sessions: usize, processes: u32) -> f64 {
     let children: Vec<_> = (0..processes)
         .map(|p| {
             let (first, last) = (VEHICLES * p / processes, VEHICLES * (p + 1) / processes);
-            std::process::Command::new(std::env::current_exe().unwrap())
-                .env(
-                    CHILD,
-                    format!("{endpoint} {sessions} {steps} {first} {last}"),
-                )
-                .spawn()
-                .unwrap()
+            let mut child = std::process::Command::new(std::env::current_exe().unwrap());
+            if style == Style::Callback {
+                child.env("ZENOH_RUNTIME", ONE_THREAD_RUNTIME);
+            }
+            let spec = format!("{endpoint} {sessions} {steps} {first} {last} {style:?}");
+            child.env(CHILD, spec).spawn().unwrap()
         })
         .collect();
     let settle = Duration::from_millis(1500 + 30 * processes as u64);
@@ -187,6 +280,10 @@ async fn raw_child(spec: &str) {
         parts[3].parse::<u32>().unwrap(),
         parts[4].parse::<u32>().unwrap(),
     );
+    let style = match parts[5] {
+        "Task" => Style::Task,
+        _ => Style::Callback,
+    };
     let bus = BusOptions {
         mode: Some("client".into()),
         connect: vec![endpoint.to_string()],
@@ -200,10 +297,10 @@ async fn raw_child(spec: &str) {
     let count = (last - first) as usize;
     for i in first..last {
         let session = opened[(i - first) as usize * sessions / count].clone();
-        vehicles.push(raw_vehicle(session, i, steps).await);
+        vehicles.push(raw_vehicle(session, i, steps, style).await);
     }
-    for (_subscribers, task) in vehicles {
-        task.await.unwrap();
+    for (_subscribers, finished) in vehicles {
+        finished.await.unwrap();
     }
     // Let the last states leave before the sessions close.
     tokio::time::sleep(Duration::from_millis(200)).await;
@@ -251,14 +348,21 @@ fn main() {
         return runtime.block_on(raw_child(&spec));
     }
     runtime.block_on(async {
-        let raw = raw_shared(3000).await;
+        use Style::{Callback, Task};
+        let raw = raw_shared(3000, Task).await;
         println!("raw lockstep, one shared session      {raw:>8.0} steps/s  (the limit)");
-        let raw_two = raw_remote(1000, 1, 1).await;
+        let raw_two = raw_remote(1000, 1, 1, Task).await;
         println!("raw lockstep, vehicles in 2nd process {raw_two:>8.0} steps/s  (the two-process limit)");
-        let raw_clients = raw_remote(300, VEHICLES as usize, 1).await;
+        let raw_clients = raw_remote(300, VEHICLES as usize, 1, Task).await;
         println!("raw lockstep, 100 client sessions     {raw_clients:>8.0} steps/s  (the many-clients limit, one process)");
-        let raw_processes = raw_remote(200, 1, VEHICLES).await;
+        let raw_processes = raw_remote(200, 1, VEHICLES, Task).await;
         println!("raw lockstep, 100 client processes    {raw_processes:>8.0} steps/s  (the many-clients limit, a process each)");
+        let shared_callback = raw_shared(3000, Callback).await;
+        println!("raw in callbacks, one shared session  {shared_callback:>8.0} steps/s");
+        let two_callback = raw_remote(1000, 1, 1, Callback).await;
+        println!("raw in callbacks, 2nd process         {two_callback:>8.0} steps/s  (Zenoh on one thread there)");
+        let processes_callback = raw_remote(200, 1, VEHICLES, Callback).await;
+        println!("raw in callbacks, 100 processes       {processes_callback:>8.0} steps/s  (Zenoh on one thread in each)");
         let (tasks, file) = launched(Hosting::Tasks, true, 3000).await;
         let (bytes, messages) = file.unwrap();
         println!(
@@ -267,14 +371,23 @@ fn main() {
             bytes as f64 / messages as f64
         );
         let (bare, _) = launched(Hosting::Tasks, false, 3000).await;
-        println!("launch tasks, laws, no recorder        {bare:>8.0} steps/s  {:.0} % of the limit", 100.0 * bare / raw);
+        println!(
+            "launch tasks, laws, no recorder        {bare:>8.0} steps/s  {:.0} % of the limit, {:.0} % in callbacks",
+            100.0 * bare / raw,
+            100.0 * bare / shared_callback
+        );
         let (workers, _) = launched(Hosting::Workers(2), true, 1000).await;
-        println!("launch workers:2, laws + recorder      {workers:>8.0} steps/s  {:.0} % of the two-process limit", 100.0 * workers / raw_two);
+        println!(
+            "launch workers:2, laws + recorder      {workers:>8.0} steps/s  {:.0} % of the two-process limit, {:.0} % in callbacks",
+            100.0 * workers / raw_two,
+            100.0 * workers / two_callback
+        );
         let (processes, _) = launched(Hosting::Processes, true, 200).await;
         println!(
-            "launch processes, laws + recorder      {processes:>8.0} steps/s  {:.0} % of 100 sessions, {:.0} % of 100 processes",
+            "launch processes, laws + recorder      {processes:>8.0} steps/s  {:.0} % of 100 sessions, {:.0} % of 100 processes, {:.0} % in callbacks",
             100.0 * processes / raw_clients,
-            100.0 * processes / raw_processes
+            100.0 * processes / raw_processes,
+            100.0 * processes / processes_callback
         );
     });
 }

@@ -49,10 +49,17 @@ pub fn summary(summary: &Summary, json: bool) -> anyhow::Result<()> {
 /// Reports how fast a run went, on stderr.
 pub fn rate(steps: u64, simulated: f64, vehicles: u32, elapsed: Duration) {
     let seconds = elapsed.as_secs_f64().max(1e-9);
+    let vehicle_steps = steps as f64 * vehicles as f64 / seconds;
+    // Three significant figures whether the bus (thousands) or the inline
+    // engine (tens of millions) set the pace.
+    let vehicle_steps = if vehicle_steps >= 1e6 {
+        format!("{:.1} M", vehicle_steps / 1e6)
+    } else {
+        format!("{:.0} k", vehicle_steps / 1e3)
+    };
     eprintln!(
-        "{steps} steps ({simulated} s simulated) in {seconds:.3} s: {:.0} steps/s, {:.1} M vehicle-steps/s",
+        "{steps} steps ({simulated} s simulated) in {seconds:.3} s: {:.0} steps/s, {vehicle_steps} vehicle-steps/s",
         steps as f64 / seconds,
-        steps as f64 * vehicles as f64 / seconds / 1e6
     );
 }
 

@@ -127,7 +127,6 @@ pub async fn launch(
                     &spec.run,
                     endpoint,
                     &["worker", "--vehicles", &range],
-                    None,
                 )?);
             }
         }
@@ -138,7 +137,6 @@ pub async fn launch(
                     &spec.run,
                     endpoint,
                     &["vehicle", "--id", &id.to_string()],
-                    Some(ONE_VEHICLE_RUNTIME),
                 )?);
             }
         }
@@ -184,28 +182,13 @@ pub async fn launch(
     })
 }
 
-/// Zenoh's runtimes (`ZENOH_RUNTIME`, RON) for a process that hosts a single
-/// vehicle: every Zenoh task on one thread. A step is then one thread's work
-/// (read the tick, step, write the state) instead of a hand-over between
-/// Zenoh's receiving and transmitting threads; with 100 such processes on 2
-/// cores that took the lockstep from about 150 to about 280 steps/s
-/// (docs/performance.md). A `ZENOH_RUNTIME` set by the user wins.
-pub const ONE_VEHICLE_RUNTIME: &str = "(app: (worker_threads: 1), rx: (handover: app), \
-     tx: (handover: app), acc: (handover: app), net: (handover: app))";
-
 fn spawn_node(
     options: &LaunchOptions,
     run: &str,
     endpoint: &str,
     args: &[&str],
-    zenoh_runtime: Option<&str>,
 ) -> anyhow::Result<Child> {
     let mut command = Command::new(&options.executable);
-    if let Some(runtime) = zenoh_runtime {
-        if std::env::var_os("ZENOH_RUNTIME").is_none() {
-            command.env("ZENOH_RUNTIME", runtime);
-        }
-    }
     command
         .arg("node")
         .args(args)

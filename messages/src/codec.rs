@@ -27,8 +27,12 @@ pub enum DecodeError {
 
 /// Encodes a message.
 pub fn encode<T: Serialize>(message: &T) -> Vec<u8> {
-    bincode::serde::encode_to_vec(message, CONFIG)
-        .expect("encoding a wire type into a Vec cannot fail")
+    // Room for a state (44 bytes) up front: growing from empty reallocates
+    // four times per message, on the lockstep's critical path.
+    let mut bytes = Vec::with_capacity(64);
+    bincode::serde::encode_into_std_write(message, &mut bytes, CONFIG)
+        .expect("encoding a wire type into a Vec cannot fail");
+    bytes
 }
 
 /// Decodes exactly one message from `bytes`.

@@ -13,6 +13,18 @@ pub fn zerr(error: zenoh::Error) -> anyhow::Error {
     anyhow::Error::from_boxed(error)
 }
 
+/// Zenoh's runtimes (`ZENOH_RUNTIME`, RON) for a process of vehicles (a
+/// vehicle node or a worker): every Zenoh task on one thread. The vehicles
+/// step inside the receiving callbacks, so a step is then one thread's work
+/// (read the tick, step the vehicles, write their states as one batch)
+/// instead of hand-overs between Zenoh's receiving and transmitting threads.
+/// On 2 cores this took `workers:2` from about 740 to 2 700 steps/s and 100
+/// vehicle processes from about 160 to 280 (docs/performance.md). The
+/// launcher keeps Zenoh's defaults: as the router of many links it gains
+/// from more threads.
+pub const ONE_THREAD_RUNTIME: &str = "(app: (worker_threads: 1), rx: (handover: app), \
+     tx: (handover: app), acc: (handover: app), net: (handover: app))";
+
 /// How a node joins the Zenoh network.
 #[derive(Debug, Clone, Default)]
 pub struct BusOptions {

@@ -1,22 +1,30 @@
 //! The recorder node: subscribes to the whole run and writes one MCAP file.
 //!
-//! The Zenoh callback only copies the payload into a channel; an async task
-//! sorts out the handshake (it answers Hello once it has every vehicle's
-//! step-0 state, records each state once, skips the handshake chatter) and
-//! hands the messages to a writer thread, so file I/O never runs on the async
-//! threads. On Stop, Error, or the clock leaving, the file is finished.
+//! Like the vehicles, the recorder works inside Zenoh's callback: a
+//! [`Recorder`] behind a mutex sorts out the handshake (it answers Hello once
+//! it has every vehicle's step-0 state), records each state once, skips the
+//! handshake chatter, and gathers the step's messages in one buffer. At each
+//! tick the buffer goes to a writer thread, so file I/O and compression never
+//! run on the async threads, and the writer wakes once per step. (Handing
+//! every message to a task instead woke a thread per message: in `tasks`
+//! that halved the lockstep's rate.) On Stop, Error, or the clock leaving,
+//! the file is finished once every vehicle's last state is in.
 
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 use std::sync::mpsc as std_mpsc;
+use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use anyhow::Context;
 use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
 use platoon_model::run::RunSpec;
 use platoon_recordings::RecordingWriter;
-use tokio::sync::mpsc;
-use zenoh::Session;
+use tokio::sync::watch;
+use zenoh::pubsub::Publisher;
+use zenoh::{Session, Wait};
 
-use crate::bus::{forward, lockstep_publisher, on_departure, zerr};
+use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
 use crate::vehicle::Ended;
 use crate::RECORDER_NODE;
 
@@ -29,20 +37,35 @@ pub struct RecorderReport {
     pub ended: Ended,
 }
 
-/// How long the recorder waits for states still in flight after Stop.
-const GRACE: std::time::Duration = std::time::Duration::from_secs(2);
+/// How long the recorder waits for states still in flight after Stop: Stop
+/// can overtake the last states, which reach the clock and the recorder on
+/// different threads.
+const GRACE: Duration = Duration::from_secs(2);
 
-fn grace(period: std::time::Duration) -> tokio::time::Instant {
-    tokio::time::Instant::now() + period
+/// Messages for the writer thread, their payloads in one buffer.
+#[derive(Debug, Default)]
+struct Batch {
+    /// Channel index (vehicles 0..N, then the clock, then control), log
+    /// time, and the payload's bytes in `bytes`.
+    records: Vec<(usize, u64, Range<usize>)>,
+    bytes: Vec<u8>,
 }
 
-/// Messages for the writer thread: channel index (vehicles 0..N, then the
-/// clock, then control), log time, payload. They travel in batches (all
-/// that arrived while the recorder was busy), so the writer thread wakes
-/// once per batch rather than once per message.
-type Write = Vec<(usize, u64, Vec<u8>)>;
+impl Batch {
+    fn push(&mut self, channel: usize, log_time: u64, payload: &[u8]) {
+        let start = self.bytes.len();
+        self.bytes.extend_from_slice(payload);
+        self.records
+            .push((channel, log_time, start..self.bytes.len()));
+    }
 
-/// Which of the run's topics a sample came on, parsed once in the callback.
+    fn clear(&mut self) {
+        self.records.clear();
+        self.bytes.clear();
+    }
+}
+
+/// Which of the run's topics a sample came on.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Topic {
     State(u32),
@@ -51,196 +74,303 @@ enum Topic {
     Other,
 }
 
-enum Event {
-    Sample(Topic, Vec<u8>),
-    ClockLeft,
+/// How the run is ending, as the callbacks see it.
+#[derive(Debug, Clone, Default, PartialEq)]
+struct Ending {
+    /// Why, and how long to wait for the last states.
+    ended: Option<(Ended, Duration)>,
+    /// Every vehicle's last state is in.
+    all_in: bool,
+}
+
+/// The recorder's bookkeeping, free of I/O: messages in, batches out.
+struct Recorder {
+    spec: Arc<RunSpec>,
+    run: String,
+    clock_key: String,
+    control_key: String,
+    /// The last recorded step of each vehicle.
+    last_step: Vec<Option<u64>>,
+    /// Vehicles with a step-0 state, and with the last step's.
+    started: usize,
+    finished: usize,
+    current_step: u64,
+    malformed: u64,
+    batch: Batch,
+    /// Where batches go; taken when the recording is finished.
+    to_writer: Option<std_mpsc::Sender<Batch>>,
+    /// Written batches coming back for reuse: the writer thread would
+    /// otherwise free, on its thread, what this one allocates.
+    spare: std_mpsc::Receiver<Batch>,
+}
+
+/// What the recorder answers to one message.
+#[derive(Debug, Default, PartialEq)]
+struct Answer {
+    /// Tell the clock the recorder is ready.
+    ready: bool,
+    /// The run is ending (or the last states came in).
+    ending: Option<Ending>,
+}
+
+impl Recorder {
+    fn new(
+        spec: Arc<RunSpec>,
+        to_writer: std_mpsc::Sender<Batch>,
+        spare: std_mpsc::Receiver<Batch>,
+    ) -> Recorder {
+        let n = spec.roster.ring.vehicles as usize;
+        Recorder {
+            run: spec.run.clone(),
+            clock_key: topics::clock(&spec.run),
+            control_key: topics::control(&spec.run),
+            last_step: vec![None; n],
+            started: 0,
+            finished: 0,
+            current_step: 0,
+            malformed: 0,
+            batch: Batch::default(),
+            to_writer: Some(to_writer),
+            spare,
+            spec,
+        }
+    }
+
+    fn vehicles(&self) -> usize {
+        self.last_step.len()
+    }
+
+    fn topic(&self, key: &str) -> Topic {
+        if let Some(id) = topics::vehicle_of_state_key(&self.run, key) {
+            Topic::State(id)
+        } else if key == self.clock_key {
+            Topic::Clock
+        } else if key == self.control_key {
+            Topic::Control
+        } else {
+            Topic::Other
+        }
+    }
+
+    fn handle(&mut self, key: &str, payload: &[u8]) -> Answer {
+        let mut answer = Answer::default();
+        let (n, steps) = (self.vehicles(), self.spec.scenario.steps());
+        match self.topic(key) {
+            Topic::Control => match codec::decode::<Control>(payload) {
+                Ok(Control::Hello) => answer.ready = self.started == n,
+                Ok(control) => {
+                    self.batch
+                        .push(n + 1, self.spec.log_time(self.current_step), payload);
+                    let ended = match control {
+                        Control::Stop => Some((Ended::Stopped, GRACE)),
+                        Control::Error { message } => Some((Ended::Aborted(message), GRACE / 10)),
+                        _ => None,
+                    };
+                    if let Some(ended) = ended {
+                        answer.ending = Some(Ending {
+                            ended: Some(ended),
+                            all_in: self.finished == n,
+                        });
+                    }
+                    self.hand_over();
+                }
+                Err(e) => self.malformed(format!("control message: {e}")),
+            },
+            Topic::Clock => match codec::decode::<Tick>(payload) {
+                Ok(tick) => {
+                    self.batch.push(n, self.spec.log_time(tick.step), payload);
+                    self.hand_over();
+                }
+                Err(e) => self.malformed(format!("tick: {e}")),
+            },
+            Topic::State(id) => match codec::decode::<VehicleState>(payload) {
+                Ok(state) if state.id == id && (id as usize) < n => {
+                    let last = &mut self.last_step[id as usize];
+                    if last.is_none_or(|l| state.step > l) {
+                        self.started += usize::from(last.is_none());
+                        *last = Some(state.step);
+                        self.current_step = self.current_step.max(state.step);
+                        let log_time = self.spec.log_time(state.step);
+                        self.batch.push(id as usize, log_time, payload);
+                        if state.step == steps {
+                            self.finished += 1;
+                            if self.finished == n {
+                                answer.ending = Some(Ending {
+                                    ended: None,
+                                    all_in: true,
+                                });
+                            }
+                        }
+                    }
+                }
+                Ok(_) | Err(_) => self.malformed(format!("state of vehicle {id}")),
+            },
+            Topic::Other => {}
+        }
+        answer
+    }
+
+    fn malformed(&mut self, what: String) {
+        self.malformed += 1;
+        tracing::warn!(
+            malformed = self.malformed,
+            "recorder ignored a malformed {what}"
+        );
+    }
+
+    /// Sends what has gathered to the writer thread.
+    fn hand_over(&mut self) {
+        if self.batch.records.is_empty() {
+            return;
+        }
+        let fresh = self.spare.try_recv().unwrap_or_default();
+        let batch = std::mem::replace(&mut self.batch, fresh);
+        if let Some(to_writer) = &self.to_writer {
+            // The writer thread ends only when the sender drops.
+            let _ = to_writer.send(batch);
+        }
+    }
+
+    /// Hands over the last batch and lets the writer thread finish.
+    fn finish(&mut self) {
+        self.hand_over();
+        self.to_writer = None;
+    }
+}
+
+/// The recorder on the bus.
+struct Node {
+    recorder: Arc<Mutex<Recorder>>,
+    ready: Publisher<'static>,
+    ready_message: Vec<u8>,
+    ending: watch::Sender<Ending>,
+}
+
+impl Node {
+    fn deliver(&self, key: &str, payload: &[u8]) {
+        let answer = self
+            .recorder
+            .lock()
+            .expect("a recorder step panicked")
+            .handle(key, payload);
+        if answer.ready {
+            if let Err(e) = self.ready.put(self.ready_message.clone()).wait() {
+                tracing::warn!("the recorder could not answer Hello: {e}");
+            }
+        }
+        if let Some(news) = answer.ending {
+            self.update(news);
+        }
+    }
+
+    /// Merges news of the ending: the first reason counts.
+    fn update(&self, news: Ending) {
+        self.ending.send_if_modified(|ending| {
+            let before = ending.clone();
+            ending.all_in |= news.all_in;
+            if ending.ended.is_none() {
+                ending.ended = news.ended;
+            }
+            *ending != before
+        });
+    }
 }
 
 /// Records run `spec` into `path` until the run ends.
 pub async fn run(
     session: Session,
-    spec: std::sync::Arc<RunSpec>,
+    spec: Arc<RunSpec>,
     path: &Path,
 ) -> anyhow::Result<RecorderReport> {
-    let run = spec.run.as_str();
-    let n = spec.roster.ring.vehicles as usize;
+    let run = spec.run.clone();
+    let n = spec.roster.ring.vehicles;
     let mut writer = RecordingWriter::create(path, &spec)?;
     // Channels in a fixed order: vehicles, clock, control.
-    let mut channels = Vec::with_capacity(n + 2);
-    for id in 0..n as u32 {
-        channels.push(writer.channel(&topics::vehicle_state(run, id))?);
+    let mut channels = Vec::with_capacity(n as usize + 2);
+    for id in 0..n {
+        channels.push(writer.channel(&topics::vehicle_state(&run, id))?);
     }
-    channels.push(writer.channel(&topics::clock(run))?);
-    channels.push(writer.channel(&topics::control(run))?);
-    let (clock_channel, control_channel) = (n, n + 1);
-    let (to_writer, writes) = std_mpsc::channel::<Write>();
+    channels.push(writer.channel(&topics::clock(&run))?);
+    channels.push(writer.channel(&topics::control(&run))?);
+    let (to_writer, batches) = std_mpsc::channel::<Batch>();
+    let (to_reuse, spare) = std_mpsc::channel::<Batch>();
     let writer_thread = std::thread::Builder::new()
         .name("recorder-writer".into())
         .spawn(move || -> anyhow::Result<u64> {
             let mut writer = writer;
             let mut written = 0u64;
-            for batch in writes {
-                for (channel, log_time, payload) in batch {
-                    writer.write_to(channels[channel], log_time, &payload)?;
+            for mut batch in batches {
+                for (channel, log_time, bytes) in batch.records.iter() {
+                    writer.write_to(channels[*channel], *log_time, &batch.bytes[bytes.clone()])?;
                     written += 1;
                 }
+                batch.clear();
+                // Gone only once the recording is finished.
+                let _ = to_reuse.send(batch);
             }
             writer.finish()?;
             Ok(written)
         })
         .context("starting the recorder's writer thread")?;
 
-    let (events, mut inbox) = mpsc::unbounded_channel();
-    let (run_id, clock_key, control_key) =
-        (spec.run.clone(), topics::clock(run), topics::control(run));
-    let _all = forward(
-        &session,
-        topics::run_all(run),
-        events.clone(),
-        move |key, payload| {
-            let topic = if let Some(id) = topics::vehicle_of_state_key(&run_id, key) {
-                Topic::State(id)
-            } else if key == clock_key {
-                Topic::Clock
-            } else if key == control_key {
-                Topic::Control
-            } else {
-                Topic::Other
-            };
-            (topic != Topic::Other).then(|| Event::Sample(topic, payload.to_vec()))
-        },
-    )
-    .await?;
-    let _clock_watch = on_departure(&session, topics::alive(run, "clock"), move |_| {
-        let _ = events.send(Event::ClockLeft);
-    })
-    .await?;
-    let ready = lockstep_publisher(&session, topics::ready(run)).await?;
+    let recorder = Arc::new(Mutex::new(Recorder::new(spec.clone(), to_writer, spare)));
+    let (ending, mut news) = watch::channel(Ending::default());
+    let node = Arc::new(Node {
+        recorder: recorder.clone(),
+        ready: lockstep_publisher(&session, topics::ready(&run)).await?,
+        ready_message: codec::encode(&Ready {
+            node: RECORDER_NODE.into(),
+        }),
+        ending,
+    });
+    let all = {
+        let node = node.clone();
+        on_sample(&session, topics::run_all(&run), move |key, payload| {
+            node.deliver(key, payload)
+        })
+        .await?
+    };
+    let clock_watch = {
+        let node = node.clone();
+        on_departure(&session, topics::alive(&run, "clock"), move |_| {
+            node.update(Ending {
+                ended: Some((Ended::Aborted("the clock left the run".into()), GRACE)),
+                all_in: false,
+            })
+        })
+        .await?
+    };
+    // Only the callbacks hold the node now: when the session closes and drops
+    // them, the news channel closes too.
+    drop(node);
     let _token = session
         .liveliness()
-        .declare_token(topics::alive(run, RECORDER_NODE))
+        .declare_token(topics::alive(&run, RECORDER_NODE))
         .await
         .map_err(zerr)?;
 
-    let mut last_step: Vec<Option<u64>> = vec![None; n];
-    let mut step_zero = 0usize;
-    let mut current_step = 0u64;
-    let mut malformed = 0u64;
-    let mut batch: Write = Vec::new();
-    // Stop can overtake the last states (they reach the clock and the
-    // recorder on different threads), so after Stop or Error the recorder
-    // keeps listening until every vehicle's last state is in, or a grace
-    // period ends.
-    let steps = spec.scenario.steps();
-    let mut ending: Option<(Ended, tokio::time::Instant)> = None;
-    loop {
-        if let Some((_, deadline)) = &ending {
-            let all_in = last_step.iter().all(|s| *s == Some(steps));
-            if all_in || tokio::time::Instant::now() >= *deadline {
-                break;
-            }
+    let ended = match news.wait_for(|e| e.ended.is_some()).await {
+        Ok(ending) => ending.ended.clone(),
+        Err(_) => None,
+    };
+    let ended = match ended {
+        Some((ended, grace)) => {
+            // Until every vehicle's last state is in, or the grace period ends.
+            let _ = tokio::time::timeout(grace, news.wait_for(|e| e.all_in)).await;
+            ended
         }
-        // Hand over what has gathered whenever the inbox runs dry.
-        let event = match inbox.try_recv() {
-            Ok(event) => Some(event),
-            Err(_) => {
-                if !batch.is_empty() {
-                    // The writer thread ends only when the sender drops.
-                    let _ = to_writer.send(std::mem::take(&mut batch));
-                }
-                None
-            }
-        };
-        let event = match (event, &ending) {
-            (Some(event), _) => Some(event),
-            (None, None) => inbox.recv().await,
-            (None, Some((_, deadline))) => {
-                match tokio::time::timeout_at(*deadline, inbox.recv()).await {
-                    Ok(event) => event,
-                    Err(_) => break,
-                }
-            }
-        };
-        let Some(event) = event else {
-            ending.get_or_insert((
-                Ended::Aborted("the session closed".into()),
-                tokio::time::Instant::now(),
-            ));
-            break;
-        };
-        let (topic, payload) = match event {
-            Event::Sample(topic, payload) => (topic, payload),
-            Event::ClockLeft => {
-                ending.get_or_insert((
-                    Ended::Aborted("the clock left the run".into()),
-                    grace(GRACE),
-                ));
-                continue;
-            }
-        };
-        match topic {
-            Topic::Control => match codec::decode::<Control>(&payload) {
-                Ok(Control::Hello) => {
-                    if step_zero == n {
-                        ready
-                            .put(codec::encode(&Ready {
-                                node: RECORDER_NODE.into(),
-                            }))
-                            .await
-                            .map_err(zerr)?;
-                    }
-                }
-                Ok(control) => {
-                    batch.push((control_channel, spec.log_time(current_step), payload));
-                    match control {
-                        Control::Stop => ending = Some((Ended::Stopped, grace(GRACE))),
-                        Control::Error { message } => {
-                            ending = Some((Ended::Aborted(message), grace(GRACE / 10)))
-                        }
-                        _ => {}
-                    }
-                }
-                Err(e) => {
-                    malformed += 1;
-                    tracing::warn!("recorder ignored a malformed control message: {e}");
-                }
-            },
-            Topic::Clock => match codec::decode::<Tick>(&payload) {
-                Ok(tick) => batch.push((clock_channel, spec.log_time(tick.step), payload)),
-                Err(e) => {
-                    malformed += 1;
-                    tracing::warn!("recorder ignored a malformed tick: {e}");
-                }
-            },
-            Topic::State(id) => match codec::decode::<VehicleState>(&payload) {
-                Ok(state) if state.id == id && (id as usize) < n => {
-                    let last = &mut last_step[state.id as usize];
-                    if last.is_none_or(|l| state.step > l) {
-                        if last.is_none() {
-                            step_zero += 1;
-                        }
-                        *last = Some(state.step);
-                        current_step = current_step.max(state.step);
-                        batch.push((id as usize, spec.log_time(state.step), payload));
-                    }
-                }
-                Ok(_) | Err(_) => {
-                    malformed += 1;
-                    tracing::warn!("recorder ignored a malformed state of vehicle {id}");
-                }
-            },
-            Topic::Other => {}
-        }
-    }
-    let ended = ending.map_or(Ended::Aborted("the session closed".into()), |(ended, _)| {
-        ended
-    });
-    if !batch.is_empty() {
-        let _ = to_writer.send(batch);
-    }
-    drop(to_writer);
-    let messages = writer_thread
-        .join()
+        None => Ended::Aborted("the session closed".into()),
+    };
+    drop(all);
+    drop(clock_watch);
+    let malformed = {
+        let mut recorder = recorder.lock().expect("a recorder step panicked");
+        recorder.finish();
+        recorder.malformed
+    };
+    let messages = tokio::task::spawn_blocking(move || writer_thread.join())
+        .await
+        .context("waiting for the recorder's writer thread")?
         .map_err(|_| anyhow::anyhow!("the recorder's writer thread panicked"))??;
     Ok(RecorderReport {
         path: path.to_path_buf(),
@@ -248,4 +378,102 @@ pub async fn run(
         malformed,
         ended,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use platoon_model::scenario::Scenario;
+    use platoon_model::Kinematics;
+
+    /// Three vehicles, two steps.
+    fn recorder() -> (Recorder, std_mpsc::Receiver<Batch>) {
+        let scenario = Scenario {
+            vehicles: Some(3),
+            duration: 0.2,
+            warmup: 0.0,
+            ..Scenario::default()
+        };
+        scenario.validate().unwrap();
+        assert_eq!(scenario.steps(), 2);
+        let spec = Arc::new(RunSpec::new("r", scenario, ""));
+        let (to_writer, batches) = std_mpsc::channel();
+        let (_, spare) = std_mpsc::channel();
+        (Recorder::new(spec, to_writer, spare), batches)
+    }
+
+    fn state(recorder: &Recorder, id: u32, step: u64) -> (String, Vec<u8>) {
+        let at = Kinematics {
+            x: id as f64,
+            v: 1.0,
+            a: 0.0,
+        };
+        let message = recorder.spec.state_message(id, step, at);
+        (topics::vehicle_state("r", id), codec::encode(&message))
+    }
+
+    fn control(message: Control) -> (String, Vec<u8>) {
+        (topics::control("r"), codec::encode(&message))
+    }
+
+    #[test]
+    fn answers_hello_once_it_holds_every_step_zero_state_and_records_each_state_once() {
+        let (mut r, batches) = recorder();
+        let (hello_key, hello) = control(Control::Hello);
+        assert!(!r.handle(&hello_key, &hello).ready);
+        let zero: Vec<_> = (0..3).map(|id| state(&r, id, 0)).collect();
+        for (key, payload) in &zero {
+            assert_eq!(r.handle(key, payload), Answer::default());
+        }
+        // A repeated step-0 state (vehicles answer every Hello) is not recorded again.
+        r.handle(&zero[1].0, &zero[1].1);
+        assert!(r.handle(&hello_key, &hello).ready);
+        // The tick hands the gathered messages over, payloads byte for byte.
+        let tick = codec::encode(&Tick { step: 0, t: 0.0 });
+        r.handle(&topics::clock("r"), &tick);
+        let batch = batches.try_recv().expect("a batch at the tick");
+        let written: Vec<(usize, &[u8])> = batch
+            .records
+            .iter()
+            .map(|(channel, _, bytes)| (*channel, &batch.bytes[bytes.clone()]))
+            .collect();
+        let expected: Vec<(usize, &[u8])> = vec![
+            (0, &zero[0].1),
+            (1, &zero[1].1),
+            (2, &zero[2].1),
+            (3, &tick),
+        ];
+        assert_eq!(written, expected);
+        assert_eq!(r.malformed, 0);
+        // Garbage and a state on the wrong vehicle's key are counted, not recorded.
+        r.handle(&topics::clock("r"), &[1, 2, 3]);
+        r.handle(&zero[0].0, &zero[1].1);
+        assert_eq!(r.malformed, 2);
+        r.finish();
+        assert!(batches.try_recv().is_err());
+    }
+
+    #[test]
+    fn stop_waits_for_the_last_states() {
+        let (mut r, batches) = recorder();
+        for id in 0..2 {
+            let (key, payload) = state(&r, id, 2);
+            assert_eq!(r.handle(&key, &payload).ending, None);
+        }
+        let (key, stop) = control(Control::Stop);
+        let stopping = Ending {
+            ended: Some((Ended::Stopped, GRACE)),
+            all_in: false,
+        };
+        assert_eq!(r.handle(&key, &stop).ending, Some(stopping));
+        let (key, last) = state(&r, 2, 2);
+        let all_in = Ending {
+            ended: None,
+            all_in: true,
+        };
+        assert_eq!(r.handle(&key, &last).ending, Some(all_in));
+        r.finish();
+        let count: usize = batches.iter().map(|b| b.records.len()).sum();
+        assert_eq!(count, 4);
+    }
 }

@@ -290,10 +290,12 @@ mod tests {
     use platoon_model::scenario::Scenario;
 
     fn vehicle() -> Vehicle {
-        let mut scenario = Scenario::default();
-        scenario.vehicles = Some(10);
-        scenario.duration = 1.0;
-        scenario.warmup = 0.0;
+        let scenario = Scenario {
+            vehicles: Some(10),
+            duration: 1.0,
+            warmup: 0.0,
+            ..Scenario::default()
+        };
         scenario.validate().unwrap();
         Vehicle::new(Arc::new(RunSpec::new("t", scenario, "")), 3).unwrap()
     }

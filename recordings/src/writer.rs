@@ -30,6 +30,7 @@ pub(crate) fn create_mcap(
     let mut writer = WriteOptions::new()
         .compression(Some(Compression::Zstd))
         .compression_threads(0)
+        .compression_level(1)
         .profile("platoon")
         .library(concat!("platoon/", env!("CARGO_PKG_VERSION")))
         .create(BufWriter::with_capacity(1 << 20, file))

@@ -77,6 +77,12 @@ enum Node {
 }
 
 pub fn main(args: Args) -> anyhow::Result<()> {
+    let hosts_vehicles = matches!(args.node, Node::Vehicle { .. } | Node::Worker { .. });
+    if hosts_vehicles && std::env::var_os("ZENOH_RUNTIME").is_none() {
+        // Before any thread starts: Zenoh reads it when it first needs a
+        // runtime. A `ZENOH_RUNTIME` the user set wins.
+        std::env::set_var("ZENOH_RUNTIME", platoon_nodes::bus::ONE_THREAD_RUNTIME);
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
