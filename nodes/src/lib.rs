@@ -1,8 +1,10 @@
 //! The platoon nodes on Zenoh: vehicle, clock, recorder and worker.
 //!
-//! Each node is a small async program around one loop, and every node of a
-//! run shares the same key expressions (`platoon_messages::topics`), codec and
-//! session set-up ([`bus`]). The lockstep:
+//! Every node of a run shares the same key expressions
+//! (`platoon_messages::topics`), codec and session set-up ([`bus`]). The
+//! clock is an async loop; the vehicle and the recorder are I/O-free state
+//! machines that their subscription callbacks drive (a step is microseconds
+//! of work, less than a hand-over to a task would cost). The lockstep:
 //!
 //! 1. The clock serves the run's spec (scenario and roster) on a queryable,
 //!    so a node started anywhere fetches it by run id alone.

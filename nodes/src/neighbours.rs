@@ -27,11 +27,15 @@ impl Neighbours {
         Some(n * self.depth + (step % self.depth as u64) as usize)
     }
 
-    /// Stores a state; false when `id` is not a neighbour.
+    /// Stores a state; false when `id` is not a neighbour. A late copy of
+    /// an older step (a step-0 state answering a repeated Hello) never
+    /// replaces a newer state in its slot.
     pub fn insert(&mut self, id: u32, step: u64, state: Kinematics) -> bool {
         match self.index(id, step) {
             Some(i) => {
-                self.slots[i] = Some((step, state));
+                if self.slots[i].is_none_or(|(held, _)| held <= step) {
+                    self.slots[i] = Some((step, state));
+                }
                 true
             }
             None => false,
@@ -83,5 +87,9 @@ mod tests {
         n.insert(3, 2, s(2.5));
         assert_eq!(n.get(3, 0), None);
         assert_eq!(n.get(3, 2), Some(s(2.5)));
+        // A late copy of step 0 does not overwrite step 2.
+        n.insert(3, 0, s(1.0));
+        assert_eq!(n.get(3, 2), Some(s(2.5)));
+        assert_eq!(n.get(3, 0), None);
     }
 }
