@@ -71,7 +71,24 @@ fn main() -> ExitCode {
         .with_writer(std::io::stderr)
         .init();
     let cli = Cli::parse();
-    let result = match cli.command {
+    let result = match platoon_nodes::bus::check_zenoh_runtime().map_err(bad_input) {
+        Err(error) => Err(error),
+        Ok(()) => dispatch(cli.command),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(error) => {
+            eprintln!("error: {error:#}");
+            let bad = error
+                .chain()
+                .any(|e| e.is::<BadInput>() || e.is::<platoon_model::scenario::ScenarioError>());
+            ExitCode::from(if bad { 2 } else { 1 })
+        }
+    }
+}
+
+fn dispatch(command: Command) -> anyhow::Result<()> {
+    match command {
         Command::Run(args) => commands::run::main(args),
         Command::Launch(args) => commands::launch::main(args),
         Command::Node(args) => commands::node::main(args),
@@ -83,15 +100,5 @@ fn main() -> ExitCode {
         Command::Export(args) => commands::recording::export(args),
         Command::Stability(args) => commands::stability::main(args),
         Command::Composition(args) => commands::composition::main(args),
-    };
-    match result {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(error) => {
-            eprintln!("error: {error:#}");
-            let bad = error
-                .chain()
-                .any(|e| e.is::<BadInput>() || e.is::<platoon_model::scenario::ScenarioError>());
-            ExitCode::from(if bad { 2 } else { 1 })
-        }
     }
 }

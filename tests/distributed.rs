@@ -324,7 +324,8 @@ fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
 fn ctrl_c_closes_the_recording_cleanly() {
     let dir = temp();
     let recording = dir.path().join("interrupted.mcap");
-    let sets = ["duration=3600", "warmup=10", "vehicles=6"];
+    // Ten simulated hours: long enough to be interrupted at any speed.
+    let sets = ["duration=36000", "warmup=10", "vehicles=6"];
     let child = Command::new(env!("CARGO_BIN_EXE_platoon"))
         .args(with_sets(
             "launch",
@@ -366,4 +367,22 @@ fn ctrl_c_closes_the_recording_cleanly() {
     );
     let analysis = json(&platoon(&["analyze", path_str(&recording), "--json"]));
     assert!(analysis["complete_steps"].as_u64().unwrap() > 1);
+}
+
+#[test]
+fn a_bad_zenoh_runtime_variable_is_bad_input_not_a_panic() {
+    let output = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(["launch", "launch/ring.toml", "--set", "duration=1"])
+        .args(["--set", "warmup=0", "--no-record"])
+        .env("ZENOH_RUNTIME", "(rx: (worker_thread: 1))")
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    common::assert_bad_input(&output, "ZENOH_RUNTIME");
+    assert!(
+        stderr(&output).contains("worker_thread"),
+        "{}",
+        stderr(&output)
+    );
+    assert!(!stderr(&output).contains("panicked"), "{}", stderr(&output));
 }

@@ -25,6 +25,30 @@ pub fn zerr(error: zenoh::Error) -> anyhow::Error {
 pub const ONE_THREAD_RUNTIME: &str = "(app: (worker_threads: 1), rx: (handover: app), \
      tx: (handover: app), acc: (handover: app), net: (handover: app))";
 
+/// Checks a `ZENOH_RUNTIME` the user set. Zenoh parses it when it first
+/// needs a runtime and panics on a bad value; parsed here first, a bad value
+/// is an error that says so. Without the variable this does nothing (and
+/// must not parse: [`ONE_THREAD_RUNTIME`] may still be set later).
+pub fn check_zenoh_runtime() -> Result<(), String> {
+    let Some(value) = std::env::var_os("ZENOH_RUNTIME") else {
+        return Ok(());
+    };
+    let quiet = std::panic::take_hook();
+    std::panic::set_hook(Box::new(|_| {}));
+    let parsed = std::panic::catch_unwind(|| {
+        let _ = &*zenoh_runtime::ZRUNTIME_PARAM;
+    });
+    std::panic::set_hook(quiet);
+    parsed.map_err(|panic| {
+        let reason = panic
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| panic.downcast_ref::<&str>().copied())
+            .unwrap_or("unreadable");
+        format!("ZENOH_RUNTIME = {value:?} is not a Zenoh runtime configuration (RON): {reason}")
+    })
+}
+
 /// How a node joins the Zenoh network.
 #[derive(Debug, Clone, Default)]
 pub struct BusOptions {
