@@ -306,12 +306,30 @@ async fn raw_child(spec: &str) {
     tokio::time::sleep(Duration::from_millis(200)).await;
 }
 
-async fn launched(hosting: Hosting, record: bool, steps: u64) -> (f64, Option<(u64, u64)>) {
+/// The launcher's scenario: 100 vehicles, `steps` steps, defaults otherwise.
+fn scenario(steps: u64) -> Scenario {
     let mut scenario = Scenario::default();
     scenario.vehicles = Some(VEHICLES);
     scenario.duration = steps as f64 * scenario.dt;
     scenario.warmup = 0.0;
     scenario.validate().unwrap();
+    scenario
+}
+
+/// The inline engine on the same scenario: steps per second, best of three.
+fn inline(steps: u64) -> f64 {
+    let scenario = scenario(steps);
+    (0..3)
+        .map(|_| {
+            let started = Instant::now();
+            std::hint::black_box(platoon_model::engine::run(&scenario));
+            steps as f64 / started.elapsed().as_secs_f64()
+        })
+        .fold(0.0, f64::max)
+}
+
+async fn launched(hosting: Hosting, record: bool, steps: u64) -> (f64, Option<(u64, u64)>) {
+    let scenario = scenario(steps);
     let path = std::env::temp_dir().join(format!("platoon-bench-{}.mcap", std::process::id()));
     let options = LaunchOptions {
         hosting,
@@ -363,30 +381,36 @@ fn main() {
         println!("raw in callbacks, 2nd process         {two_callback:>8.0} steps/s  (Zenoh on one thread there)");
         let processes_callback = raw_remote(200, 1, VEHICLES, Callback).await;
         println!("raw in callbacks, 100 processes       {processes_callback:>8.0} steps/s  (Zenoh on one thread in each)");
+        let inline = inline(36_000);
+        println!("inline engine, same scenario         {inline:>8.0} steps/s  (no bus)");
         let (tasks, file) = launched(Hosting::Tasks, true, 3000).await;
         let (bytes, messages) = file.unwrap();
         println!(
-            "launch tasks, laws + recorder          {tasks:>8.0} steps/s  {:.0} % of the limit, {:.1} MCAP bytes per message",
+            "launch tasks, laws + recorder          {tasks:>8.0} steps/s  {:.0} % of the limit, {:.1} % of inline, {:.1} MCAP bytes per message",
             100.0 * tasks / raw,
+            100.0 * tasks / inline,
             bytes as f64 / messages as f64
         );
         let (bare, _) = launched(Hosting::Tasks, false, 3000).await;
         println!(
-            "launch tasks, laws, no recorder        {bare:>8.0} steps/s  {:.0} % of the limit, {:.0} % in callbacks",
+            "launch tasks, laws, no recorder        {bare:>8.0} steps/s  {:.0} % of the limit, {:.1} % of inline, {:.0} % in callbacks",
             100.0 * bare / raw,
+            100.0 * bare / inline,
             100.0 * bare / shared_callback
         );
         let (workers, _) = launched(Hosting::Workers(2), true, 1000).await;
         println!(
-            "launch workers:2, laws + recorder      {workers:>8.0} steps/s  {:.0} % of the two-process limit, {:.0} % in callbacks",
+            "launch workers:2, laws + recorder      {workers:>8.0} steps/s  {:.0} % of the two-process limit, {:.2} % of inline, {:.0} % in callbacks",
             100.0 * workers / raw_two,
+            100.0 * workers / inline,
             100.0 * workers / two_callback
         );
         let (processes, _) = launched(Hosting::Processes, true, 200).await;
         println!(
-            "launch processes, laws + recorder      {processes:>8.0} steps/s  {:.0} % of 100 sessions, {:.0} % of 100 processes, {:.0} % in callbacks",
+            "launch processes, laws + recorder      {processes:>8.0} steps/s  {:.0} % of 100 sessions, {:.0} % of 100 processes, {:.3} % of inline, {:.0} % in callbacks",
             100.0 * processes / raw_clients,
             100.0 * processes / raw_processes,
+            100.0 * processes / inline,
             100.0 * processes / processes_callback
         );
     });
