@@ -79,9 +79,14 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {
             eprintln!("error: {error:#}");
-            let bad = error
-                .chain()
-                .any(|e| e.is::<BadInput>() || e.is::<platoon_model::scenario::ScenarioError>());
+            let bad = error.chain().any(|e| {
+                e.is::<BadInput>()
+                    || e.is::<platoon_model::scenario::ScenarioError>()
+                    || matches!(
+                        e.downcast_ref::<platoon_recordings::RecordingError>(),
+                        Some(platoon_recordings::RecordingError::Create { .. })
+                    )
+            });
             ExitCode::from(if bad { 2 } else { 1 })
         }
     }

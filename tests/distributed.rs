@@ -386,3 +386,17 @@ fn a_bad_zenoh_runtime_variable_is_bad_input_not_a_panic() {
     );
     assert!(!stderr(&output).contains("panicked"), "{}", stderr(&output));
 }
+
+#[test]
+fn a_recording_that_cannot_be_created_fails_before_the_run() {
+    // The parent "directory" is a file.
+    let started = Instant::now();
+    let output = platoon(&with_sets(
+        "launch",
+        &["duration=3600", "warmup=10"],
+        &["--record", "Cargo.toml/run.mcap"],
+    ));
+    common::assert_bad_input(&output, "cannot create Cargo.toml/run.mcap");
+    // Not after the handshake's timeout (60 s).
+    assert!(started.elapsed() < Duration::from_secs(30));
+}

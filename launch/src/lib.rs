@@ -23,6 +23,7 @@ use platoon_nodes::clock::{self, ClockOptions};
 use platoon_nodes::recorder::{self, RecorderReport};
 use platoon_nodes::vehicle::{self, Ended};
 use platoon_nodes::worker;
+use platoon_recordings::RecordingWriter;
 use tokio::process::{Child, Command};
 
 pub mod replay;
@@ -96,14 +97,16 @@ pub async fn launch(
         bus.listen.push(local.clone());
         endpoint = Some(local);
     }
+    // The recording first: a path that cannot be written fails at once.
+    let writer = options
+        .record
+        .as_ref()
+        .map(|path| RecordingWriter::create(path, &spec))
+        .transpose()?;
     let session = bus.open().await?;
 
-    let recorder = options.record.as_ref().map(|path| {
-        let (session, spec, path) = (session.clone(), spec.clone(), path.clone());
-        tokio::spawn(async move { recorder::run(session, spec, &path).await })
-    });
     let mut clock_options = options.clock.clone();
-    clock_options.expect_recorder = recorder.is_some();
+    clock_options.expect_recorder = writer.is_some();
 
     let mut vehicles = Vec::new();
     let mut children: Vec<Child> = Vec::new();
@@ -142,15 +145,24 @@ pub async fn launch(
         }
         _ => unreachable!("non-task hosting has an endpoint"),
     }
+    let recorder = writer.map(|writer| {
+        let (session, spec) = (session.clone(), spec.clone());
+        // The clock's Error or Stop ends it; it needs no cancel of its own.
+        tokio::spawn(recorder::run(session, spec, writer, std::future::pending()))
+    });
 
     let report = clock::run(&session, &spec, &clock_options, progress, cancel).await;
     let recording = match recorder {
-        Some(task) => Some(task.await.context("the recorder task")??),
-        None => None,
+        Some(task) => match task.await.context("the recorder task") {
+            Ok(Ok(report)) => Ok(Some(report)),
+            Ok(Err(e)) | Err(e) => Err(e),
+        },
+        None => Ok(None),
     };
-    // The nodes exit on Stop or Error; give them a moment, then end them.
+    // The nodes exit on Stop or Error; give them all one moment, then end them.
+    let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
     for task in vehicles {
-        match tokio::time::timeout(Duration::from_secs(5), task).await {
+        match tokio::time::timeout_at(deadline, task).await {
             Ok(Ok(Ok(Ended::Stopped | Ended::Aborted(_)))) => {}
             Ok(Ok(Err(e))) => tracing::warn!("a vehicle task failed: {e:#}"),
             Ok(Err(e)) => tracing::warn!("a vehicle task panicked: {e}"),
@@ -158,7 +170,7 @@ pub async fn launch(
         }
     }
     for mut child in children {
-        if tokio::time::timeout(Duration::from_secs(5), child.wait())
+        if tokio::time::timeout_at(deadline, child.wait())
             .await
             .is_err()
         {
@@ -167,13 +179,14 @@ pub async fn launch(
     }
     let _ = session.close().await;
     let report = report.map_err(|e| match &recording {
-        Some(r) => e.context(format!(
+        Ok(Some(r)) => e.context(format!(
             "run {} failed (recording closed: {})",
             spec.run,
             r.path.display()
         )),
-        None => e.context(format!("run {} failed", spec.run)),
+        _ => e.context(format!("run {} failed", spec.run)),
     })?;
+    let recording = recording?;
     Ok(Outcome {
         summary: report.summary,
         elapsed: report.elapsed,

@@ -15,7 +15,7 @@ use platoon_nodes::bus::{lockstep_publisher, zerr, BusOptions};
 use platoon_nodes::clock::{self, ClockOptions};
 use platoon_nodes::{playback, recorder, spec, vehicle};
 use platoon_recordings::steps::Steps;
-use platoon_recordings::RecordingReader;
+use platoon_recordings::{RecordingReader, RecordingWriter};
 use tokio::sync::mpsc;
 use zenoh::key_expr::KeyExpr;
 
@@ -215,10 +215,13 @@ pub async fn replay_live(
     let scenario = live_scenario(&recorded.scenario, sets)?;
     let run = format!("{}-live", recorded.run);
     let spec = Arc::new(RunSpec::new(run, scenario, recorded.launch_file.clone()));
+    let writer = record
+        .map(|out| RecordingWriter::create(&out, &spec))
+        .transpose()?;
     let session = bus.open().await?;
-    let recorder = record.map(|out| {
+    let recorder = writer.map(|writer| {
         let (session, spec) = (session.clone(), spec.clone());
-        tokio::spawn(async move { recorder::run(session, spec, &out).await })
+        tokio::spawn(recorder::run(session, spec, writer, std::future::pending()))
     });
     let played: Vec<u32> = (0..n).filter(|id| !live.contains(id)).collect();
     let (steps_in, steps_out) = mpsc::channel(64);

@@ -25,6 +25,14 @@ pub fn zerr(error: zenoh::Error) -> anyhow::Error {
 pub const ONE_THREAD_RUNTIME: &str = "(app: (worker_threads: 1), rx: (handover: app), \
      tx: (handover: app), acc: (handover: app), net: (handover: app))";
 
+/// The most vehicles one process may host. With Zenoh on one thread
+/// ([`ONE_THREAD_RUNTIME`]) a callback that publishes must find room in the
+/// link's queue, since the thread that would empty it is the one waiting:
+/// a Hello makes every hosted vehicle publish a state and a Ready (under
+/// 256 bytes on the wire), and the deepest data queue Zenoh allows holds 16
+/// batches of 64 KiB ([`BusOptions::hosts_vehicles`]).
+pub const MAX_VEHICLES_PER_PROCESS: usize = 16 * 65_535 / 256;
+
 /// Checks a `ZENOH_RUNTIME` the user set. Zenoh parses it when it first
 /// needs a runtime and panics on a bad value; parsed here first, a bad value
 /// is an error that says so. Without the variable this does nothing (and
@@ -60,6 +68,10 @@ pub struct BusOptions {
     pub connect: Vec<String>,
     /// A Zenoh JSON5 configuration file; the options above override it.
     pub config_file: Option<PathBuf>,
+    /// The session hosts vehicles that publish from Zenoh's callbacks: the
+    /// data queue gets Zenoh's maximum depth (unless a configuration file
+    /// is given), see [`MAX_VEHICLES_PER_PROCESS`].
+    pub hosts_vehicles: bool,
 }
 
 impl BusOptions {
@@ -92,6 +104,9 @@ impl BusOptions {
         }
         if self.config_file.is_none() {
             set("scouting/multicast/enabled", "false".into())?;
+            if self.hosts_vehicles {
+                set("transport/link/tx/queue/size/data", "16".into())?;
+            }
         }
         Ok(config)
     }
@@ -119,6 +134,17 @@ pub async fn lockstep_publisher(
         .map_err(zerr)
 }
 
+/// Runs a node's callback and keeps a panic (a bug) inside it: unwinding
+/// into Zenoh would kill its receiving task, or, inside one session, the
+/// publisher (in `tasks`, the clock, which then could not close the run).
+/// The node whose callback panicked stops answering, and the clock's step
+/// timeout names it.
+fn contain(key: &str, callback: impl FnOnce()) {
+    if std::panic::catch_unwind(std::panic::AssertUnwindSafe(callback)).is_err() {
+        tracing::error!("a node's callback panicked on {key}; the node stops answering");
+    }
+}
+
 /// Subscribes to `key`, calling `handle` with each sample's key and payload.
 /// The callback runs on Zenoh's receiving thread, or, inside one session, on
 /// the publisher's thread: it must not wait for anything but a publication.
@@ -131,7 +157,8 @@ pub async fn on_sample(
         .declare_subscriber(key)
         .callback(move |sample: Sample| {
             let payload = sample.payload().to_bytes();
-            handle(sample.key_expr().as_str(), &payload);
+            let key = sample.key_expr().as_str();
+            contain(key, || handle(key, &payload));
         })
         .await
         .map_err(zerr)
@@ -166,7 +193,8 @@ pub async fn on_departure(
         .declare_subscriber(key)
         .callback(move |sample: Sample| {
             if sample.kind() == SampleKind::Delete {
-                departed(sample.key_expr().as_str());
+                let key = sample.key_expr().as_str();
+                contain(key, || departed(key));
             }
         })
         .await

@@ -154,11 +154,13 @@ pub async fn run(
             lockstep.expect();
             ticks.put(codec::encode(&Tick { step: k, t: spec.scenario.time(k) })).await.map_err(zerr)?;
             let next = k + 1;
+            // One deadline for the step: other traffic does not extend it.
+            let deadline = tokio::time::Instant::now() + options.step_timeout;
             while !lockstep.complete() {
                 tokio::select! {
                     biased;
                     _ = &mut cancel => bail!("interrupted at step {next}"),
-                    event = tokio::time::timeout(options.step_timeout, inbox.recv()) => match event {
+                    event = tokio::time::timeout_at(deadline, inbox.recv()) => match event {
                         Err(_) => bail!(
                             "step {next}: no state from vehicle(s) {:?} within {:?}",
                             lockstep.missing(), options.step_timeout

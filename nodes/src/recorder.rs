@@ -11,7 +11,7 @@
 //! the file is finished once every vehicle's last state is in.
 
 use std::ops::Range;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::sync::mpsc as std_mpsc;
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
@@ -210,6 +210,21 @@ impl Recorder {
         answer
     }
 
+    /// The clock's token vanished: after the last step that is the end of
+    /// the run (the token can overtake Stop), before it an abort.
+    fn clock_left(&self) -> Ending {
+        let all_in = self.finished == self.vehicles();
+        let ended = if all_in {
+            Ended::Stopped
+        } else {
+            Ended::Aborted("the clock left the run".into())
+        };
+        Ending {
+            ended: Some((ended, GRACE)),
+            all_in,
+        }
+    }
+
     fn malformed(&mut self, what: String) {
         self.malformed += 1;
         tracing::warn!(
@@ -248,11 +263,12 @@ struct Node {
 
 impl Node {
     fn deliver(&self, key: &str, payload: &[u8]) {
-        let answer = self
-            .recorder
-            .lock()
-            .expect("a recorder step panicked")
-            .handle(key, payload);
+        // Poisoned: a step panicked (reported once, in `bus`); stay silent.
+        let Ok(mut recorder) = self.recorder.lock() else {
+            return;
+        };
+        let answer = recorder.handle(key, payload);
+        drop(recorder);
         if answer.ready {
             if let Err(e) = self.ready.put(self.ready_message.clone()).wait() {
                 tracing::warn!("the recorder could not answer Hello: {e}");
@@ -276,15 +292,18 @@ impl Node {
     }
 }
 
-/// Records run `spec` into `path` until the run ends.
+/// Records run `spec` into `writer` (created first, so that a path that
+/// cannot be written fails before the run starts) until the run ends;
+/// `cancel` (Ctrl-C of a recorder started by hand) finishes the file at once.
 pub async fn run(
     session: Session,
     spec: Arc<RunSpec>,
-    path: &Path,
+    mut writer: RecordingWriter,
+    cancel: impl std::future::Future<Output = ()>,
 ) -> anyhow::Result<RecorderReport> {
     let run = spec.run.clone();
     let n = spec.roster.ring.vehicles;
-    let mut writer = RecordingWriter::create(path, &spec)?;
+    let path = writer.path().to_path_buf();
     // Channels in a fixed order: vehicles, clock, control.
     let mut channels = Vec::with_capacity(n as usize + 2);
     for id in 0..n {
@@ -333,10 +352,11 @@ pub async fn run(
     let clock_watch = {
         let node = node.clone();
         on_departure(&session, topics::alive(&run, "clock"), move |_| {
-            node.update(Ending {
-                ended: Some((Ended::Aborted("the clock left the run".into()), GRACE)),
-                all_in: false,
-            })
+            if let Ok(recorder) = node.recorder.lock() {
+                let news = recorder.clock_left();
+                drop(recorder);
+                node.update(news)
+            }
         })
         .await?
     };
@@ -349,22 +369,24 @@ pub async fn run(
         .await
         .map_err(zerr)?;
 
-    let ended = match news.wait_for(|e| e.ended.is_some()).await {
-        Ok(ending) => ending.ended.clone(),
-        Err(_) => None,
+    tokio::pin!(cancel);
+    let ended = tokio::select! {
+        ending = news.wait_for(|e| e.ended.is_some()) => match ending {
+            Ok(ending) => ending.ended.clone(),
+            Err(_) => Some((Ended::Aborted("the session closed".into()), Duration::ZERO)),
+        },
+        _ = &mut cancel => Some((Ended::Aborted("interrupted".into()), Duration::ZERO)),
     };
-    let ended = match ended {
-        Some((ended, grace)) => {
-            // Until every vehicle's last state is in, or the grace period ends.
-            let _ = tokio::time::timeout(grace, news.wait_for(|e| e.all_in)).await;
-            ended
-        }
-        None => Ended::Aborted("the session closed".into()),
-    };
+    let (ended, grace) = ended.expect("waited for an end");
+    // Until every vehicle's last state is in, or the grace period ends.
+    let _ = tokio::time::timeout(grace, news.wait_for(|e| e.all_in)).await;
     drop(all);
     drop(clock_watch);
     let malformed = {
-        let mut recorder = recorder.lock().expect("a recorder step panicked");
+        // Even after a panicked step, finish what was gathered.
+        let mut recorder = recorder
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
         recorder.finish();
         recorder.malformed
     };
@@ -373,7 +395,7 @@ pub async fn run(
         .context("waiting for the recorder's writer thread")?
         .map_err(|_| anyhow::anyhow!("the recorder's writer thread panicked"))??;
     Ok(RecorderReport {
-        path: path.to_path_buf(),
+        path,
         messages,
         malformed,
         ended,
@@ -456,6 +478,9 @@ mod tests {
     #[test]
     fn stop_waits_for_the_last_states() {
         let (mut r, batches) = recorder();
+        let early = r.clock_left();
+        let aborted = Ended::Aborted("the clock left the run".into());
+        assert_eq!(early.ended, Some((aborted, GRACE)));
         for id in 0..2 {
             let (key, payload) = state(&r, id, 2);
             assert_eq!(r.handle(&key, &payload).ending, None);
@@ -472,6 +497,8 @@ mod tests {
             all_in: true,
         };
         assert_eq!(r.handle(&key, &last).ending, Some(all_in));
+        // The clock's token vanishing now is the end of a complete run.
+        assert_eq!(r.clock_left().ended, Some((Ended::Stopped, GRACE)));
         r.finish();
         let count: usize = batches.iter().map(|b| b.records.len()).sum();
         assert_eq!(count, 4);

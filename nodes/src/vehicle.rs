@@ -204,11 +204,12 @@ impl Node {
     /// Runs on Zenoh's callback thread: steps the vehicle under the lock,
     /// publishes after releasing it.
     fn deliver(&self, event: Event) {
-        let answer = self
-            .vehicle
-            .lock()
-            .expect("a vehicle step panicked")
-            .handle(event);
+        // Poisoned: a step panicked (reported once, in `bus`); stay silent.
+        let Ok(mut vehicle) = self.vehicle.lock() else {
+            return;
+        };
+        let answer = vehicle.handle(event);
+        drop(vehicle);
         let mut published = Ok(());
         if let Some(state) = answer.state {
             published = self.publisher.put(codec::encode(&state)).wait();

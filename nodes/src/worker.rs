@@ -8,17 +8,26 @@ use zenoh::Session;
 
 use crate::vehicle::{self, Ended};
 
-/// Runs vehicles `ids` of `spec` until the run stops; the first abort wins.
+/// Runs vehicles `ids` of `spec` until the run stops; the first abort (in
+/// time) is the worker's.
 pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow::Result<Ended> {
-    let tasks: Vec<_> = ids
-        .into_iter()
-        .map(|id| tokio::spawn(vehicle::run(session.clone(), spec.clone(), id)))
-        .collect();
+    let n = spec.roster.ring.vehicles;
+    if let Some(bad) = ids.iter().find(|&&id| id >= n) {
+        anyhow::bail!(
+            "vehicle {bad} is not in the roster of run {} ({n} vehicles)",
+            spec.run
+        );
+    }
+    let mut vehicles = tokio::task::JoinSet::new();
+    for id in ids {
+        vehicles.spawn(vehicle::run(session.clone(), spec.clone(), id));
+    }
     let mut ended = Ended::Stopped;
-    for task in tasks {
-        match task.await?? {
+    while let Some(finished) = vehicles.join_next().await {
+        match finished?? {
             Ended::Stopped => {}
-            aborted => ended = aborted,
+            aborted if ended == Ended::Stopped => ended = aborted,
+            Ended::Aborted(_) => {}
         }
     }
     Ok(ended)

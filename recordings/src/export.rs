@@ -16,7 +16,7 @@ use crate::{Kind, RecordingError, RecordingReader};
 fn io(path: &Path) -> impl Fn(std::io::Error) -> RecordingError + '_ {
     move |source| RecordingError::Io {
         path: path.display().to_string(),
-        source,
+        reason: source,
     }
 }
 
@@ -98,7 +98,7 @@ pub fn json_mcap(recording: &Path, out: &Path) -> Result<u64, RecordingError> {
     let name = out.display().to_string();
     let mcap = |source| RecordingError::Mcap {
         path: name.clone(),
-        source,
+        reason: source,
     };
     let mut writer = crate::writer::create_mcap(out, &spec, None)?;
     let mut schemas: HashMap<&'static str, u16> = HashMap::new();

@@ -51,15 +51,22 @@ pub enum RecordingError {
     },
     #[error("{path}: malformed `platoon` metadata: {detail}")]
     BadMetadata { path: String, detail: String },
-    #[error("{path}: {source}")]
+    /// The output file cannot be created: bad input (a path the user gave).
+    /// (The causes are `reason`, not `source`: shown once, in the message.)
+    #[error("cannot create {path}: {reason}")]
+    Create {
+        path: String,
+        reason: std::io::Error,
+    },
+    #[error("{path}: {reason}")]
     Io {
         path: String,
-        source: std::io::Error,
+        reason: std::io::Error,
     },
-    #[error("{path}: {source}")]
+    #[error("{path}: {reason}")]
     Mcap {
         path: String,
-        source: mcap::McapError,
+        reason: mcap::McapError,
     },
 }
 

@@ -52,19 +52,19 @@ impl RecordingReader {
         let name = path.display().to_string();
         let mut file = File::open(path).map_err(|source| RecordingError::Io {
             path: name.clone(),
-            source,
+            reason: source,
         })?;
         let mut magic = [0u8; 8];
         let read = file.read(&mut magic).map_err(|source| RecordingError::Io {
             path: name.clone(),
-            source,
+            reason: source,
         })?;
         if read < 8 || magic != mcap::MAGIC {
             return Err(RecordingError::NotMcap { path: name });
         }
         let file = File::open(path).map_err(|source| RecordingError::Io {
             path: name.clone(),
-            source,
+            reason: source,
         })?;
         let mut recording = RecordingReader {
             file: BufReader::with_capacity(1 << 20, file),
@@ -147,7 +147,7 @@ impl RecordingReader {
                         .read(buffer)
                         .map_err(|source| RecordingError::Io {
                             path: state.path.clone(),
-                            source,
+                            reason: source,
                         })?;
                     self.reader.notify_read(n);
                 }
@@ -159,7 +159,7 @@ impl RecordingReader {
                     let record =
                         parse_record(opcode, data).map_err(|source| RecordingError::Mcap {
                             path: state.path.clone(),
-                            source,
+                            reason: source,
                         })?;
                     return state.handle(record);
                 }
@@ -206,7 +206,7 @@ impl State {
                         .get(&header.channel_id)
                         .ok_or_else(|| RecordingError::Mcap {
                             path: self.path.clone(),
-                            source: mcap::McapError::UnknownChannel(
+                            reason: mcap::McapError::UnknownChannel(
                                 header.sequence,
                                 header.channel_id,
                             ),
@@ -274,7 +274,7 @@ impl State {
             }
             source => RecordingError::Mcap {
                 path: self.path.clone(),
-                source,
+                reason: source,
             },
         }
     }

@@ -3,7 +3,7 @@
 use std::collections::{BTreeMap, HashMap};
 use std::fs::File;
 use std::io::BufWriter;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
@@ -19,13 +19,13 @@ pub(crate) fn create_mcap(
     format_version: Option<u32>,
 ) -> Result<Writer<BufWriter<File>>, RecordingError> {
     let name = path.display().to_string();
-    let file = File::create(path).map_err(|source| RecordingError::Io {
+    let file = File::create(path).map_err(|source| RecordingError::Create {
         path: name.clone(),
-        source,
+        reason: source,
     })?;
     let mcap = |source| RecordingError::Mcap {
         path: name.clone(),
-        source,
+        reason: source,
     };
     let mut writer = WriteOptions::new()
         .compression(Some(Compression::Zstd))
@@ -60,6 +60,7 @@ pub(crate) fn create_mcap(
 /// An open recording. Dropping it without [`finish`](Self::finish) still
 /// closes the file properly (the mcap writer finishes on drop).
 pub struct RecordingWriter {
+    file: PathBuf,
     path: String,
     writer: Writer<BufWriter<File>>,
     schemas: HashMap<&'static str, u16>,
@@ -72,15 +73,15 @@ impl RecordingWriter {
     pub fn create(path: &Path, spec: &RunSpec) -> Result<RecordingWriter, RecordingError> {
         let name = path.display().to_string();
         if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|source| RecordingError::Io {
+            std::fs::create_dir_all(parent).map_err(|source| RecordingError::Create {
                 path: name.clone(),
-                source,
+                reason: source,
             })?;
         }
         let mut writer = create_mcap(path, spec, Some(FORMAT_VERSION))?;
         let mcap = |source| RecordingError::Mcap {
             path: name.clone(),
-            source,
+            reason: source,
         };
         writer
             .attach(&Attachment {
@@ -92,6 +93,7 @@ impl RecordingWriter {
             })
             .map_err(mcap)?;
         Ok(RecordingWriter {
+            file: path.to_path_buf(),
             path: name,
             writer,
             schemas: HashMap::new(),
@@ -112,6 +114,11 @@ impl RecordingWriter {
     }
 
     /// The channel id of `topic`, added on first use.
+    /// Where the recording goes.
+    pub fn path(&self) -> &Path {
+        &self.file
+    }
+
     pub fn channel(&mut self, topic: &str) -> Result<u16, RecordingError> {
         match self.channels.get(topic) {
             Some(&id) => Ok(id),
@@ -139,14 +146,14 @@ impl RecordingWriter {
             )
             .map_err(|source| RecordingError::Mcap {
                 path: self.path.clone(),
-                source,
+                reason: source,
             })
     }
 
     fn add_channel(&mut self, topic: &str) -> Result<u16, RecordingError> {
         let mcap = |source| RecordingError::Mcap {
             path: self.path.clone(),
-            source,
+            reason: source,
         };
         let schema = match Kind::of_topic(topic) {
             Some(kind) => match self.schemas.get(kind.schema_name()) {
@@ -178,7 +185,7 @@ impl RecordingWriter {
     pub fn flush(&mut self) -> Result<(), RecordingError> {
         self.writer.flush().map_err(|source| RecordingError::Mcap {
             path: self.path.clone(),
-            source,
+            reason: source,
         })
     }
 
@@ -189,7 +196,7 @@ impl RecordingWriter {
             .map(|_| ())
             .map_err(|source| RecordingError::Mcap {
                 path: self.path.clone(),
-                source,
+                reason: source,
             })
     }
 }

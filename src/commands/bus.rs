@@ -32,6 +32,7 @@ impl BusArgs {
             listen: self.listen.clone(),
             connect: self.connect.clone(),
             config_file: self.zenoh_config.clone(),
+            hosts_vehicles: false,
         })
     }
 }

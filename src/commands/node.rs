@@ -128,17 +128,28 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                 output::summary(&report.summary, json)
             }
             Node::Vehicle { id, common } => {
-                let (session, spec) = join(&common).await?;
+                let (session, spec) = join(&common, true).await?;
                 finish(vehicle::run(session, spec, id).await?)
             }
             Node::Worker { vehicles, common } => {
                 let ids = platoon_launch::parse_vehicles(&vehicles).map_err(crate::bad_input)?;
-                let (session, spec) = join(&common).await?;
+                let most = platoon_nodes::bus::MAX_VEHICLES_PER_PROCESS;
+                if ids.len() > most {
+                    return Err(crate::bad_input(format!(
+                        "--vehicles {vehicles} is {} vehicles: one worker hosts at most {most}",
+                        ids.len()
+                    )));
+                }
+                let (session, spec) = join(&common, true).await?;
                 finish(worker::run(session, spec, ids).await?)
             }
             Node::Recorder { out, common } => {
-                let (session, spec) = join(&common).await?;
-                let report = recorder::run(session, spec, &out).await?;
+                let (session, spec) = join(&common, false).await?;
+                let writer = platoon_recordings::RecordingWriter::create(&out, &spec)?;
+                let interrupted = async {
+                    let _ = tokio::signal::ctrl_c().await;
+                };
+                let report = recorder::run(session, spec, writer, interrupted).await?;
                 eprintln!(
                     "recording: {} ({} messages)",
                     report.path.display(),
@@ -150,12 +161,17 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     })
 }
 
-async fn join(common: &Common) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
-    let session = common
-        .bus
-        .options(Some(common.mode.clone()))?
-        .open()
-        .await?;
+async fn join(
+    common: &Common,
+    hosts_vehicles: bool,
+) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
+    let bus = common.bus.options(Some(common.mode.clone()))?;
+    let session = platoon_nodes::bus::BusOptions {
+        hosts_vehicles,
+        ..bus
+    }
+    .open()
+    .await?;
     let patience = super::launch::timeout("patience", common.patience)?;
     let spec = spec::fetch(
         &session,
