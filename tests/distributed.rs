@@ -400,3 +400,17 @@ fn a_recording_that_cannot_be_created_fails_before_the_run() {
     // Not after the handshake's timeout (60 s).
     assert!(started.elapsed() < Duration::from_secs(30));
 }
+
+#[test]
+fn a_worker_share_beyond_one_process_limit_is_bad_input() {
+    // 5 000 vehicles on one worker: more than a one-thread Zenoh session's queue can carry.
+    let output = platoon(&with_sets(
+        "launch",
+        &["ring_length=100000", "density=50"],
+        &["--hosting", "workers:1", "--no-record"],
+    ));
+    common::assert_bad_input(
+        &output,
+        "5000 of the 5000 vehicles on one worker: at most 4095",
+    );
+}
