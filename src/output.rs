@@ -50,8 +50,7 @@ pub fn summary(summary: &Summary, json: bool) -> anyhow::Result<()> {
 pub fn rate(steps: u64, simulated: f64, vehicles: u32, elapsed: Duration) {
     let seconds = elapsed.as_secs_f64().max(1e-9);
     let vehicle_steps = steps as f64 * vehicles as f64 / seconds;
-    // Three significant figures whether the bus (thousands) or the inline
-    // engine (tens of millions) set the pace.
+    // Millions when the inline engine set the pace, thousands when the bus did.
     let vehicle_steps = if vehicle_steps >= 1e6 {
         format!("{:.1} M", vehicle_steps / 1e6)
     } else {

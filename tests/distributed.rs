@@ -411,6 +411,6 @@ fn a_worker_share_beyond_one_process_limit_is_bad_input() {
     ));
     common::assert_bad_input(
         &output,
-        "5000 of the 5000 vehicles on one worker: at most 4095",
+        "workers:1 with 5000 vehicles: 5000 vehicles in one process: at most 4095",
     );
 }

@@ -184,7 +184,11 @@ pub async fn launch(
             spec.run,
             r.path.display()
         )),
-        _ => e.context(format!("run {} failed", spec.run)),
+        Ok(None) => e.context(format!("run {} failed", spec.run)),
+        Err(recorder) => {
+            tracing::error!("the recorder failed too: {recorder:#}");
+            e.context(format!("run {} failed", spec.run))
+        }
     })?;
     let recording = recording?;
     Ok(Outcome {

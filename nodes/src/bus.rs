@@ -19,7 +19,7 @@ pub fn zerr(error: zenoh::Error) -> anyhow::Error {
 /// (read the tick, step the vehicles, write their states as one batch)
 /// instead of hand-overs between Zenoh's receiving and transmitting threads.
 /// On 2 cores this took `workers:2` from about 740 to 2 700 steps/s and 100
-/// vehicle processes from about 160 to 280 (docs/performance.md). The
+/// vehicle processes from about 160 to 300 (docs/performance.md). The
 /// launcher keeps Zenoh's defaults: as the router of many links it gains
 /// from more threads.
 pub const ONE_THREAD_RUNTIME: &str = "(app: (worker_threads: 1), rx: (handover: app), \
@@ -32,6 +32,15 @@ pub const ONE_THREAD_RUNTIME: &str = "(app: (worker_threads: 1), rx: (handover: 
 /// 256 bytes on the wire), and the deepest data queue Zenoh allows holds 16
 /// batches of 64 KiB ([`BusOptions::hosts_vehicles`]).
 pub const MAX_VEHICLES_PER_PROCESS: usize = 16 * 65_535 / 256;
+
+/// Whether one process may host `count` vehicles ([`MAX_VEHICLES_PER_PROCESS`]).
+pub fn check_vehicles_per_process(count: usize) -> Result<(), String> {
+    let most = MAX_VEHICLES_PER_PROCESS;
+    if count > most {
+        return Err(format!("{count} vehicles in one process: at most {most}"));
+    }
+    Ok(())
+}
 
 /// Checks a `ZENOH_RUNTIME` the user set. Zenoh parses it when it first
 /// needs a runtime and panics on a bad value; parsed here first, a bad value

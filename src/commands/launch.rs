@@ -8,7 +8,7 @@ use std::time::Duration;
 use platoon_launch::{Hosting, LaunchOptions};
 use platoon_messages::topics;
 use platoon_model::run::RunSpec;
-use platoon_nodes::bus::MAX_VEHICLES_PER_PROCESS;
+use platoon_nodes::bus::check_vehicles_per_process;
 use platoon_nodes::clock::ClockOptions;
 
 use super::bus::BusArgs;
@@ -105,13 +105,10 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     };
     let spec = Arc::new(RunSpec::new(run, scenario, launch_file));
     if let Hosting::Workers(k) = options.hosting {
-        let (n, most) = (spec.roster.ring.vehicles, MAX_VEHICLES_PER_PROCESS);
-        if n.div_ceil(k) as usize > most {
-            return Err(crate::bad_input(format!(
-                "--hosting workers:{k} puts {} of the {n} vehicles on one worker: at most {most}",
-                n.div_ceil(k)
-            )));
-        }
+        let n = spec.roster.ring.vehicles;
+        check_vehicles_per_process(n.div_ceil(k) as usize).map_err(|e| {
+            crate::bad_input(format!("--hosting workers:{k} with {n} vehicles: {e}"))
+        })?;
     }
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

@@ -133,13 +133,8 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             }
             Node::Worker { vehicles, common } => {
                 let ids = platoon_launch::parse_vehicles(&vehicles).map_err(crate::bad_input)?;
-                let most = platoon_nodes::bus::MAX_VEHICLES_PER_PROCESS;
-                if ids.len() > most {
-                    return Err(crate::bad_input(format!(
-                        "--vehicles {vehicles} is {} vehicles: one worker hosts at most {most}",
-                        ids.len()
-                    )));
-                }
+                platoon_nodes::bus::check_vehicles_per_process(ids.len())
+                    .map_err(|e| crate::bad_input(format!("--vehicles {vehicles}: {e}")))?;
                 let (session, spec) = join(&common, true).await?;
                 finish(worker::run(session, spec, ids).await?)
             }
