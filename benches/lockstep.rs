@@ -34,7 +34,7 @@ fn state_payload(id: u32, step: u64) -> Vec<u8> {
 /// How a raw vehicle does its work.
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Style {
-    /// The callbacks forward into a channel, a task steps (ZENOH-NOTES.md).
+    /// The callbacks forward into a channel, a task steps (docs/design.md).
     Task,
     /// The callbacks step and publish (the nodes; zenoh's `z_pong`), and a
     /// process of vehicles runs Zenoh on one thread.

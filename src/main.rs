@@ -44,19 +44,9 @@ enum Command {
     Composition(commands::composition::Args),
 }
 
-/// Input that is wrong (a file, a key, a value): exit code 2.
-#[derive(Debug)]
-pub struct BadInput(pub String);
+use platoon_model::BadInput;
 
-impl std::fmt::Display for BadInput {
-    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(&self.0)
-    }
-}
-
-impl std::error::Error for BadInput {}
-
-/// Wraps any error as bad input.
+/// Wraps any error as bad input (exit code 2).
 pub fn bad_input(error: impl std::fmt::Display) -> anyhow::Error {
     BadInput(error.to_string()).into()
 }

@@ -414,3 +414,33 @@ fn a_worker_share_beyond_one_process_limit_is_bad_input() {
         "workers:1 with 5000 vehicles: 5000 vehicles in one process: at most 4095",
     );
 }
+
+#[test]
+fn the_default_recording_goes_to_the_results_folder_named_by_the_run() {
+    // Run from an empty folder: the recording lands in results/recordings/
+    // under the run id, and nothing else is created.
+    let dir = temp();
+    let launch_file = Path::new(env!("CARGO_MANIFEST_DIR")).join("launch/ring.toml");
+    let output = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(["launch", path_str(&launch_file), "--run", "ring-7"])
+        .args([
+            "--set",
+            "duration=2",
+            "--set",
+            "warmup=0",
+            "--set",
+            "vehicles=5",
+        ])
+        .current_dir(dir.path())
+        .output()
+        .unwrap();
+    assert!(output.status.success(), "{}", stderr(&output));
+    let expected = dir.path().join("results/recordings/ring-7.mcap");
+    assert!(stderr(&output).contains("recording: results/recordings/ring-7.mcap"));
+    assert_eq!(state_payloads(&expected).len(), 5);
+    let top: Vec<_> = std::fs::read_dir(dir.path())
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(top, vec![std::ffi::OsString::from("results")]);
+}

@@ -116,7 +116,13 @@ fn selective_replay_without_overrides_reproduces_the_recording() {
         "vehicles=12",
     ]);
     assert_eq!(output.status.code(), Some(2));
+    assert!(
+        stderr(&output)
+            .contains("`vehicles` cannot change in a selective replay (recorded 10, asked 12)"),
+        "{}",
+        stderr(&output)
+    );
     let output = platoon(&["replay", s(&original), "--live", "60"]);
     assert_eq!(output.status.code(), Some(2));
-    assert!(stderr(&output).contains("expected vehicle ids below 10"));
+    assert!(stderr(&output).contains("--live 60: the recording's vehicle ids are below 10"));
 }

@@ -10,21 +10,24 @@
 //! The clock and the recorder always live in the launcher's process.
 
 use std::future::Future;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Stdio;
 use std::sync::Arc;
 use std::time::Duration;
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use platoon_model::engine::Summary;
 use platoon_model::run::RunSpec;
+use platoon_model::BadInput;
 use platoon_nodes::bus::BusOptions;
-use platoon_nodes::clock::{self, ClockOptions};
+use platoon_nodes::clock::{self, ClockOptions, ClockReport};
 use platoon_nodes::recorder::{self, RecorderReport};
 use platoon_nodes::vehicle::{self, Ended};
 use platoon_nodes::worker;
 use platoon_recordings::RecordingWriter;
 use tokio::process::{Child, Command};
+use tokio::task::JoinHandle;
+use zenoh::Session;
 
 pub mod replay;
 
@@ -90,68 +93,147 @@ pub async fn launch(
     cancel: impl Future<Output = ()>,
 ) -> anyhow::Result<Outcome> {
     let mut bus = options.bus.clone();
-    let mut endpoint = None;
-    if options.hosting != Hosting::Tasks {
-        let local = format!("tcp/127.0.0.1:{}", free_port()?);
-        bus.mode = Some("router".into());
-        bus.listen.push(local.clone());
-        endpoint = Some(local);
-    }
-    // The recording first: a path that cannot be written fails at once.
-    let writer = options
-        .record
-        .as_ref()
-        .map(|path| RecordingWriter::create(path, &spec))
-        .transpose()?;
-    let session = bus.open().await?;
+    let endpoint = match options.hosting {
+        Hosting::Tasks => None,
+        Hosting::Workers(_) | Hosting::Processes => {
+            let local = format!("tcp/127.0.0.1:{}", free_port()?);
+            bus.mode = Some("router".into());
+            bus.listen.push(local.clone());
+            Some(local)
+        }
+    };
+    let start = |session: &Session| host_vehicles(&spec, options, endpoint.as_deref(), session);
+    let (report, recording) = lockstep(
+        &spec,
+        &bus,
+        options.record.as_deref(),
+        &options.clock,
+        start,
+        progress,
+        cancel,
+    )
+    .await?;
+    Ok(Outcome {
+        summary: report.summary,
+        elapsed: report.elapsed,
+        recording,
+        malformed: report.malformed,
+    })
+}
 
-    let mut clock_options = options.clock.clone();
-    clock_options.expect_recorder = writer.is_some();
-
-    let mut vehicles = Vec::new();
-    let mut children: Vec<Child> = Vec::new();
+/// Starts the vehicle nodes as `options.hosting` says: tasks on `session`,
+/// or processes that connect to `endpoint`.
+fn host_vehicles(
+    spec: &Arc<RunSpec>,
+    options: &LaunchOptions,
+    endpoint: Option<&str>,
+    session: &Session,
+) -> anyhow::Result<Nodes> {
+    let mut nodes = Nodes::default();
     let n = spec.roster.ring.vehicles;
-    match (options.hosting, &endpoint) {
+    match (options.hosting, endpoint) {
         (Hosting::Tasks, _) => {
             for id in 0..n {
-                vehicles.push(tokio::spawn(vehicle::run(
-                    session.clone(),
-                    spec.clone(),
-                    id,
-                )));
+                let vehicle = vehicle::run(session.clone(), spec.clone(), id);
+                nodes.tasks.push(tokio::spawn(vehicle));
             }
         }
         (Hosting::Workers(k), Some(endpoint)) => {
-            for w in 0..k.min(n) {
-                let ids = worker::share(n, w, k.min(n));
+            let k = k.min(n);
+            for w in 0..k {
+                let ids = worker::share(n, w, k);
                 let range = format!("{}-{}", ids[0], ids[ids.len() - 1]);
-                children.push(spawn_node(
-                    options,
-                    &spec.run,
-                    endpoint,
-                    &["worker", "--vehicles", &range],
-                )?);
+                let args = ["worker", "--vehicles", &range];
+                nodes
+                    .children
+                    .push(spawn_node(options, &spec.run, endpoint, &args)?);
             }
         }
         (Hosting::Processes, Some(endpoint)) => {
             for id in 0..n {
-                children.push(spawn_node(
-                    options,
-                    &spec.run,
-                    endpoint,
-                    &["vehicle", "--id", &id.to_string()],
-                )?);
+                let args = ["vehicle", "--id", &id.to_string()];
+                nodes
+                    .children
+                    .push(spawn_node(options, &spec.run, endpoint, &args)?);
             }
         }
         _ => unreachable!("non-task hosting has an endpoint"),
     }
-    let recorder = writer.map(|writer| {
-        let (session, spec) = (session.clone(), spec.clone());
-        // The clock's Error or Stop ends it; it needs no cancel of its own.
-        tokio::spawn(recorder::run(session, spec, writer, std::future::pending()))
-    });
+    Ok(nodes)
+}
 
-    let report = clock::run(&session, &spec, &clock_options, progress, cancel).await;
+/// The nodes of a run besides its clock and recorder.
+#[derive(Default)]
+pub(crate) struct Nodes {
+    /// Nodes on the launcher's session.
+    pub tasks: Vec<JoinHandle<anyhow::Result<Ended>>>,
+    /// Nodes in processes of their own.
+    pub children: Vec<Child>,
+}
+
+impl Nodes {
+    /// Waits until `deadline` for the nodes to exit (they do on Stop or
+    /// Error), then ends the processes that have not.
+    async fn stop(self, deadline: tokio::time::Instant) {
+        for task in self.tasks {
+            match tokio::time::timeout_at(deadline, task).await {
+                Ok(Ok(Ok(Ended::Stopped | Ended::Aborted(_)))) => {}
+                Ok(Ok(Err(e))) => tracing::warn!("a node task failed: {e:#}"),
+                Ok(Err(e)) => tracing::warn!("a node task panicked: {e}"),
+                Err(_) => tracing::warn!("a node task did not stop"),
+            }
+        }
+        for mut child in self.children {
+            if tokio::time::timeout_at(deadline, child.wait())
+                .await
+                .is_err()
+            {
+                let _ = child.kill().await;
+            }
+        }
+    }
+}
+
+/// One lockstep run, the same for `launch` and a selective replay: the
+/// recording is created first (a path that cannot be written fails before
+/// anything starts), then the session, the nodes that `start` hosts, the
+/// recorder and the clock; at the end every node gets one shared moment to
+/// exit and the session closes, whatever failed.
+pub(crate) async fn lockstep(
+    spec: &Arc<RunSpec>,
+    bus: &BusOptions,
+    record: Option<&Path>,
+    clock_options: &ClockOptions,
+    start: impl FnOnce(&Session) -> anyhow::Result<Nodes>,
+    progress: impl FnMut(u64),
+    cancel: impl Future<Output = ()>,
+) -> anyhow::Result<(ClockReport, Option<RecorderReport>)> {
+    let writer = record
+        .map(|path| RecordingWriter::create(path, spec))
+        .transpose()?;
+    let session = bus.open().await?;
+    let nodes = match start(&session) {
+        Ok(nodes) => nodes,
+        Err(e) => {
+            let _ = session.close().await;
+            return Err(e);
+        }
+    };
+    let clock_options = ClockOptions {
+        expect_recorder: writer.is_some(),
+        ..clock_options.clone()
+    };
+    let recorder = writer.map(|writer| {
+        // The clock's Error or Stop ends it; it needs no cancel of its own.
+        let recorder = recorder::run(
+            session.clone(),
+            spec.clone(),
+            writer,
+            std::future::pending(),
+        );
+        tokio::spawn(recorder)
+    });
+    let report = clock::run(&session, spec, &clock_options, progress, cancel).await;
     let recording = match recorder {
         Some(task) => match task.await.context("the recorder task") {
             Ok(Ok(report)) => Ok(Some(report)),
@@ -159,24 +241,9 @@ pub async fn launch(
         },
         None => Ok(None),
     };
-    // The nodes exit on Stop or Error; give them all one moment, then end them.
-    let deadline = tokio::time::Instant::now() + Duration::from_secs(5);
-    for task in vehicles {
-        match tokio::time::timeout_at(deadline, task).await {
-            Ok(Ok(Ok(Ended::Stopped | Ended::Aborted(_)))) => {}
-            Ok(Ok(Err(e))) => tracing::warn!("a vehicle task failed: {e:#}"),
-            Ok(Err(e)) => tracing::warn!("a vehicle task panicked: {e}"),
-            Err(_) => tracing::warn!("a vehicle task did not stop"),
-        }
-    }
-    for mut child in children {
-        if tokio::time::timeout_at(deadline, child.wait())
-            .await
-            .is_err()
-        {
-            let _ = child.kill().await;
-        }
-    }
+    nodes
+        .stop(tokio::time::Instant::now() + Duration::from_secs(5))
+        .await;
     let _ = session.close().await;
     let report = report.map_err(|e| match &recording {
         Ok(Some(r)) => e.context(format!(
@@ -190,13 +257,7 @@ pub async fn launch(
             e.context(format!("run {} failed", spec.run))
         }
     })?;
-    let recording = recording?;
-    Ok(Outcome {
-        summary: report.summary,
-        elapsed: report.elapsed,
-        recording,
-        malformed: report.malformed,
-    })
+    Ok((report, recording?))
 }
 
 fn spawn_node(
@@ -224,18 +285,18 @@ fn spawn_node(
 }
 
 /// Parses a vehicle range `A-B` (inclusive) or a single id.
-pub fn parse_vehicles(text: &str) -> anyhow::Result<Vec<u32>> {
+pub fn parse_vehicles(text: &str) -> Result<Vec<u32>, BadInput> {
     let parse = |s: &str| {
         s.trim()
             .parse::<u32>()
-            .with_context(|| format!("`{s}` is not a vehicle id"))
+            .map_err(|_| BadInput(format!("`{s}` is not a vehicle id")))
     };
     let ids = match text.split_once('-') {
         Some((a, b)) => (parse(a)?..=parse(b)?).collect::<Vec<_>>(),
         None => vec![parse(text)?],
     };
     if ids.is_empty() {
-        bail!("empty vehicle range `{text}`");
+        return Err(BadInput(format!("empty vehicle range `{text}`")));
     }
     Ok(ids)
 }

@@ -7,17 +7,21 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context};
+use anyhow::bail;
+use platoon_messages::topics;
 use platoon_model::metrics::{Figures, Totals};
 use platoon_model::run::RunSpec;
-use platoon_model::scenario::Scenario;
+use platoon_model::BadInput;
 use platoon_nodes::bus::{lockstep_publisher, zerr, BusOptions};
-use platoon_nodes::clock::{self, ClockOptions};
+use platoon_nodes::clock::ClockOptions;
 use platoon_nodes::{playback, recorder, spec, vehicle};
 use platoon_recordings::steps::Steps;
-use platoon_recordings::{RecordingReader, RecordingWriter};
+use platoon_recordings::RecordingReader;
 use tokio::sync::mpsc;
 use zenoh::key_expr::KeyExpr;
+use zenoh::Session;
+
+use crate::{lockstep, Nodes};
 
 /// How to play a recording back.
 #[derive(Debug, Clone)]
@@ -55,7 +59,7 @@ fn read_messages(
             Ok(r) => r,
             Err(e) => return drop(sender.blocking_send(Err(e.into()))),
         };
-        while let Some(message) = reader.next_message() {
+        for message in &mut reader {
             if sender.blocking_send(message.map_err(Into::into)).is_err() {
                 return;
             }
@@ -71,9 +75,9 @@ pub async fn replay(
     cancel: impl Future<Output = ()>,
 ) -> anyhow::Result<ReplayReport> {
     let mut recorded = RecordingReader::open(path)?.spec().clone();
-    let old_prefix = format!("platoon/{}/", recorded.run);
+    let old_prefix = format!("{}/", topics::run_prefix(&recorded.run));
     let run = options.run.clone().unwrap_or_else(|| recorded.run.clone());
-    let new_prefix = format!("platoon/{run}/");
+    let new_prefix = format!("{}/", topics::run_prefix(&run));
     recorded.run = run.clone();
     let filter = match &options.topics {
         Some(pattern) => Some(
@@ -166,32 +170,6 @@ pub struct LiveOutcome {
     pub recording: Option<recorder::RecorderReport>,
 }
 
-/// The scenario of a selective replay: the recorded one with `sets`, which
-/// may change how vehicles drive (strategy, topology) but not the traffic.
-pub fn live_scenario(recorded: &Scenario, sets: &[String]) -> anyhow::Result<Scenario> {
-    let mut scenario = recorded.clone();
-    for set in sets {
-        scenario.assign(set)?;
-    }
-    scenario.validate()?;
-    let same_traffic = scenario.vehicle_count() == recorded.vehicle_count()
-        && scenario.ring_length == recorded.ring_length
-        && scenario.dt == recorded.dt
-        && scenario.duration == recorded.duration
-        && scenario.penetration == recorded.penetration
-        && scenario.platoon_size == recorded.platoon_size
-        && scenario.platoon_intensity == recorded.platoon_intensity
-        && scenario.seed == recorded.seed;
-    if !same_traffic {
-        bail!(platoon_model::scenario::ScenarioError::BadValue {
-            key: "--set".into(),
-            value: sets.join(" "),
-            expected: "only strategy, topology.kind, warmup or name in a selective replay (the recorded traffic is fixed)".into(),
-        });
-    }
-    Ok(scenario)
-}
-
 /// Runs `live` vehicles of the recording at `path` live (with `sets`),
 /// every other vehicle played back, on one session in lockstep.
 pub async fn replay_live(
@@ -206,60 +184,50 @@ pub async fn replay_live(
     let recorded = RecordingReader::open(path)?.spec().clone();
     let n = recorded.roster.ring.vehicles;
     if let Some(&bad) = live.iter().find(|&&id| id >= n) {
-        bail!(platoon_model::scenario::ScenarioError::BadValue {
-            key: "--live".into(),
-            value: bad.to_string(),
-            expected: format!("vehicle ids below {n}"),
-        });
+        bail!(BadInput(format!(
+            "--live {bad}: the recording's vehicle ids are below {n}"
+        )));
     }
-    let scenario = live_scenario(&recorded.scenario, sets)?;
+    let scenario = recorded.scenario.replayed(sets)?;
     let run = format!("{}-live", recorded.run);
     let spec = Arc::new(RunSpec::new(run, scenario, recorded.launch_file.clone()));
-    let writer = record
-        .map(|out| RecordingWriter::create(&out, &spec))
-        .transpose()?;
-    let session = bus.open().await?;
-    let recorder = writer.map(|writer| {
-        let (session, spec) = (session.clone(), spec.clone());
-        tokio::spawn(recorder::run(session, spec, writer, std::future::pending()))
-    });
-    let played: Vec<u32> = (0..n).filter(|id| !live.contains(id)).collect();
-    let (steps_in, steps_out) = mpsc::channel(64);
-    let source = path.to_path_buf();
-    tokio::task::spawn_blocking(move || -> anyhow::Result<()> {
-        let mut steps = Steps::new(RecordingReader::open(&source)?);
-        while let Some(step) = steps.next_step()? {
-            if steps_in.blocking_send(step).is_err() {
-                break;
+    let start = |session: &Session| {
+        let mut nodes = Nodes::default();
+        let played: Vec<u32> = (0..n).filter(|id| !live.contains(id)).collect();
+        let (steps_in, steps_out) = mpsc::channel(64);
+        let source = path.to_path_buf();
+        tokio::task::spawn_blocking(move || {
+            let read = || -> anyhow::Result<()> {
+                for step in Steps::new(RecordingReader::open(&source)?) {
+                    if steps_in.blocking_send(step?).is_err() {
+                        break;
+                    }
+                }
+                Ok(())
+            };
+            // The played vehicles then fall silent, and the clock names them.
+            if let Err(e) = read() {
+                tracing::error!("reading the recorded traffic failed: {e:#}");
             }
+        });
+        let playback = playback::run(session.clone(), spec.clone(), played, steps_out);
+        nodes.tasks.push(tokio::spawn(playback));
+        for &id in &live {
+            let vehicle = vehicle::run(session.clone(), spec.clone(), id);
+            nodes.tasks.push(tokio::spawn(vehicle));
         }
-        Ok(())
-    });
-    let playback = tokio::spawn(playback::run(
-        session.clone(),
-        spec.clone(),
-        played,
-        steps_out,
-    ));
-    let vehicles: Vec<_> = live
-        .iter()
-        .map(|&id| tokio::spawn(vehicle::run(session.clone(), spec.clone(), id)))
-        .collect();
-    let options = ClockOptions {
-        expect_recorder: recorder.is_some(),
-        ..ClockOptions::default()
+        Ok(nodes)
     };
-    let report = clock::run(&session, &spec, &options, progress, cancel).await;
-    let recording = match recorder {
-        Some(task) => Some(task.await.context("the recorder task")??),
-        None => None,
-    };
-    let _ = tokio::time::timeout(Duration::from_secs(5), playback).await;
-    for task in vehicles {
-        let _ = tokio::time::timeout(Duration::from_secs(5), task).await;
-    }
-    let _ = session.close().await;
-    let report = report?;
+    let (report, recording) = lockstep(
+        &spec,
+        bus,
+        record.as_deref(),
+        &ClockOptions::default(),
+        start,
+        progress,
+        cancel,
+    )
+    .await?;
     let live_totals = Totals::combine(live.iter().map(|&id| &report.per_vehicle[id as usize]));
     Ok(LiveOutcome {
         live: live_totals.figures(),

@@ -22,7 +22,7 @@ use serde::{Deserialize, Serialize};
 /// `platoon/<run>/vehicle/<id>/state`.
 ///
 /// `a` is the acceleration realised over the interval that ended at this step
-/// (MODEL.md section 3). Layout on the wire: `u32 id, u64 step, f64 t, f64 x,
+/// (docs/model.md section 3). Layout on the wire: `u32 id, u64 step, f64 t, f64 x,
 /// f64 v, f64 a`, little-endian, 44 bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct VehicleState {

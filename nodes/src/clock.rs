@@ -6,6 +6,7 @@
 
 use std::collections::BTreeSet;
 use std::future::Future;
+use std::pin::Pin;
 use std::time::{Duration, Instant};
 
 use anyhow::bail;
@@ -15,6 +16,7 @@ use platoon_model::metrics::Metrics;
 use platoon_model::run::RunSpec;
 use platoon_model::Kinematics;
 use tokio::sync::mpsc;
+use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
 use crate::bus::{forward, lockstep_publisher, on_departure, zerr};
@@ -72,8 +74,37 @@ pub async fn run(
 ) -> anyhow::Result<ClockReport> {
     let run = spec.run.as_str();
     let _roster = crate::spec::serve(session, spec).await?;
-    let (events, mut inbox) = mpsc::unbounded_channel();
-    let _states = forward(
+    let (events, inbox) = mpsc::unbounded_channel();
+    let _listening = listen(session, run, events).await?;
+    let _token = session
+        .liveliness()
+        .declare_token(topics::alive(run, "clock"))
+        .await
+        .map_err(zerr)?;
+    let n = spec.roster.ring.vehicles as usize;
+    let mut clock = Clock {
+        spec,
+        options,
+        inbox,
+        ticks: lockstep_publisher(session, topics::clock(run)).await?,
+        control: lockstep_publisher(session, topics::control(run)).await?,
+        lockstep: Lockstep::new(n),
+        metrics: Metrics::new(spec.roster.ring(), spec.scenario.warmup),
+        malformed: 0,
+    };
+    tokio::pin!(cancel);
+    let outcome = clock.steps(&mut progress, &mut cancel).await;
+    clock.finish(outcome).await
+}
+
+/// The clock's subscriptions: every vehicle's state, the ready answers,
+/// and the departures of the run's nodes, all into `events`.
+async fn listen(
+    session: &Session,
+    run: &str,
+    events: mpsc::UnboundedSender<Event>,
+) -> anyhow::Result<[zenoh::pubsub::Subscriber<()>; 3]> {
+    let states = forward(
         session,
         topics::all_vehicle_states(run),
         events.clone(),
@@ -85,7 +116,7 @@ pub async fn run(
         },
     )
     .await?;
-    let _ready = forward(
+    let ready = forward(
         session,
         topics::ready(run),
         events.clone(),
@@ -98,108 +129,166 @@ pub async fn run(
     )
     .await?;
     let prefix = topics::alive(run, "");
-    let _presence = on_departure(session, topics::alive_all(run), move |key| {
+    let presence = on_departure(session, topics::alive_all(run), move |key| {
         let node = key.strip_prefix(&prefix).unwrap_or("?").to_string();
         let _ = events.send(Event::Left(node));
     })
     .await?;
-    let _token = session
-        .liveliness()
-        .declare_token(topics::alive(run, "clock"))
-        .await
-        .map_err(zerr)?;
-    let ticks = lockstep_publisher(session, topics::clock(run)).await?;
-    let control = lockstep_publisher(session, topics::control(run)).await?;
+    Ok([states, ready, presence])
+}
 
-    let n = spec.roster.ring.vehicles as usize;
-    let steps = spec.scenario.steps();
-    let mut lockstep = Lockstep::new(n);
-    let mut metrics = Metrics::new(spec.roster.ring(), spec.scenario.warmup);
-    let mut malformed = 0u64;
-    tokio::pin!(cancel);
+/// The clock of one run while it steps.
+struct Clock<'a> {
+    spec: &'a RunSpec,
+    options: &'a ClockOptions,
+    inbox: mpsc::UnboundedReceiver<Event>,
+    ticks: Publisher<'static>,
+    control: Publisher<'static>,
+    lockstep: Lockstep,
+    metrics: Metrics,
+    malformed: u64,
+}
 
-    let outcome: anyhow::Result<Instant> = async {
-        // Handshake: Hello until every vehicle and the recorder are ready.
-        let mut expected: BTreeSet<String> = (0..n as u32).map(vehicle_node).collect();
-        if options.expect_recorder {
+impl Clock<'_> {
+    /// The handshake, then every step; the wall time the lockstep started.
+    async fn steps(
+        &mut self,
+        progress: &mut impl FnMut(u64),
+        cancel: &mut Pin<&mut impl Future<Output = ()>>,
+    ) -> anyhow::Result<Instant> {
+        self.handshake(cancel).await?;
+        let steps = self.spec.scenario.steps();
+        self.metrics
+            .observe(self.spec.scenario.time(0), &self.lockstep.states);
+        self.publish(&self.control, &Control::Start { steps })
+            .await?;
+        let started = Instant::now();
+        progress(0);
+        for k in 0..steps {
+            self.step(k, cancel).await?;
+            let next = k + 1;
+            self.metrics
+                .observe(self.spec.scenario.time(next), &self.lockstep.states);
+            progress(next);
+        }
+        Ok(started)
+    }
+
+    /// Repeats Hello until every vehicle and the recorder are ready and
+    /// every step-0 state is in.
+    async fn handshake(
+        &mut self,
+        cancel: &mut Pin<&mut impl Future<Output = ()>>,
+    ) -> anyhow::Result<()> {
+        let n = self.lockstep.states.len() as u32;
+        let mut expected: BTreeSet<String> = (0..n).map(vehicle_node).collect();
+        if self.options.expect_recorder {
             expected.insert(RECORDER_NODE.to_string());
         }
+        let timeout = self.options.startup_timeout;
         let started = Instant::now();
         let mut hello = tokio::time::interval(Duration::from_millis(20));
-        while !(expected.is_empty() && lockstep.complete()) {
+        while !(expected.is_empty() && self.lockstep.complete()) {
             tokio::select! {
                 biased;
-                _ = &mut cancel => bail!("interrupted during the handshake"),
+                _ = cancel.as_mut() => bail!("interrupted during the handshake"),
                 _ = hello.tick() => {
-                    if started.elapsed() > options.startup_timeout {
+                    if started.elapsed() > timeout {
                         let missing: Vec<_> = expected.iter().take(10).cloned().collect();
-                        bail!("handshake timed out after {:?}: no answer from {}", options.startup_timeout, missing.join(", "));
+                        let missing = missing.join(", ");
+                        bail!("handshake timed out after {timeout:?}: no answer from {missing}");
                     }
-                    control.put(codec::encode(&Control::Hello)).await.map_err(zerr)?;
+                    self.publish(&self.control, &Control::Hello).await?;
                 }
-                event = inbox.recv() => match event {
-                    Some(Event::State(s)) => lockstep.receive(&s, 0),
-                    Some(Event::Ready(node)) => { expected.remove(&node); }
+                event = self.inbox.recv() => match event {
+                    Some(Event::State(s)) => self.lockstep.receive(&s, 0),
+                    Some(Event::Ready(node)) => {
+                        expected.remove(&node);
+                    }
                     Some(Event::Left(_)) => {}
-                    Some(Event::Malformed(what)) => { malformed += 1; tracing::warn!("ignored a malformed message: {what}"); }
+                    Some(Event::Malformed(what)) => self.malformed(&what),
                     None => bail!("the session closed"),
                 }
             }
         }
-        metrics.observe(spec.scenario.time(0), &lockstep.states);
-        control.put(codec::encode(&Control::Start { steps })).await.map_err(zerr)?;
-        let lockstep_started = Instant::now();
-        progress(0);
-        for k in 0..steps {
-            lockstep.expect();
-            ticks.put(codec::encode(&Tick { step: k, t: spec.scenario.time(k) })).await.map_err(zerr)?;
-            let next = k + 1;
-            // One deadline for the step: other traffic does not extend it.
-            let deadline = tokio::time::Instant::now() + options.step_timeout;
-            while !lockstep.complete() {
-                tokio::select! {
-                    biased;
-                    _ = &mut cancel => bail!("interrupted at step {next}"),
-                    event = tokio::time::timeout_at(deadline, inbox.recv()) => match event {
-                        Err(_) => bail!(
-                            "step {next}: no state from vehicle(s) {:?} within {:?}",
-                            lockstep.missing(), options.step_timeout
-                        ),
-                        Ok(Some(Event::State(s))) => lockstep.receive(&s, next),
-                        Ok(Some(Event::Left(node))) if node.starts_with("vehicle/") || node == RECORDER_NODE => {
-                            bail!("{} left the run at step {next}", node.replace('/', " "))
-                        }
-                        Ok(Some(Event::Ready(_) | Event::Left(_))) => {}
-                        Ok(Some(Event::Malformed(what))) => { malformed += 1; tracing::warn!("ignored a malformed message: {what}"); }
-                        Ok(None) => bail!("the session closed"),
-                    }
-                }
-            }
-            metrics.observe(spec.scenario.time(next), &lockstep.states);
-            progress(next);
-        }
-        Ok(lockstep_started)
+        Ok(())
     }
-    .await;
-    match outcome {
-        Ok(started) => {
-            control
-                .put(codec::encode(&Control::Stop))
-                .await
-                .map_err(zerr)?;
-            Ok(ClockReport {
-                summary: Summary::new(&spec.scenario, &spec.roster, metrics.per_vehicle()),
-                elapsed: started.elapsed(),
-                malformed,
-                per_vehicle: metrics.per_vehicle().to_vec(),
-            })
+
+    /// Tick k, then every vehicle's step-(k+1) state within one deadline
+    /// (other traffic does not extend it).
+    async fn step(
+        &mut self,
+        k: u64,
+        cancel: &mut Pin<&mut impl Future<Output = ()>>,
+    ) -> anyhow::Result<()> {
+        self.lockstep.expect();
+        let tick = Tick {
+            step: k,
+            t: self.spec.scenario.time(k),
+        };
+        self.publish(&self.ticks, &tick).await?;
+        let next = k + 1;
+        let timeout = self.options.step_timeout;
+        let deadline = tokio::time::Instant::now() + timeout;
+        while !self.lockstep.complete() {
+            let event = tokio::select! {
+                biased;
+                _ = cancel.as_mut() => bail!("interrupted at step {next}"),
+                event = tokio::time::timeout_at(deadline, self.inbox.recv()) => event,
+            };
+            match event {
+                Err(_) => bail!(
+                    "step {next}: no state from vehicle(s) {:?} within {timeout:?}",
+                    self.lockstep.missing()
+                ),
+                Ok(Some(Event::State(s))) => self.lockstep.receive(&s, next),
+                Ok(Some(Event::Left(node)))
+                    if node.starts_with("vehicle/") || node == RECORDER_NODE =>
+                {
+                    bail!("{} left the run at step {next}", node.replace('/', " "))
+                }
+                Ok(Some(Event::Ready(_) | Event::Left(_))) => {}
+                Ok(Some(Event::Malformed(what))) => self.malformed(&what),
+                Ok(None) => bail!("the session closed"),
+            }
         }
-        Err(error) => {
-            let message = format!("{error:#}");
-            let _ = control
-                .put(codec::encode(&Control::Error { message }))
-                .await;
-            Err(error)
+        Ok(())
+    }
+
+    async fn publish(
+        &self,
+        publisher: &Publisher<'static>,
+        message: &impl serde::Serialize,
+    ) -> anyhow::Result<()> {
+        publisher.put(codec::encode(message)).await.map_err(zerr)
+    }
+
+    fn malformed(&mut self, what: &str) {
+        self.malformed += 1;
+        tracing::warn!("ignored a malformed message: {what}");
+    }
+
+    /// Stop and the report after the last step; Error to every node after
+    /// a failure.
+    async fn finish(self, outcome: anyhow::Result<Instant>) -> anyhow::Result<ClockReport> {
+        match outcome {
+            Ok(started) => {
+                self.publish(&self.control, &Control::Stop).await?;
+                let per_vehicle = self.metrics.per_vehicle();
+                Ok(ClockReport {
+                    summary: Summary::new(&self.spec.scenario, &self.spec.roster, per_vehicle),
+                    elapsed: started.elapsed(),
+                    malformed: self.malformed,
+                    per_vehicle: per_vehicle.to_vec(),
+                })
+            }
+            Err(error) => {
+                let message = format!("{error:#}");
+                let _ = self
+                    .publish(&self.control, &Control::Error { message })
+                    .await;
+                Err(error)
+            }
         }
     }
 }
@@ -233,11 +322,7 @@ impl Lockstep {
         let i = s.id as usize;
         if s.step == step && step == self.step && i < self.have.len() && !self.have[i] {
             self.have[i] = true;
-            self.states[i] = Kinematics {
-                x: s.x,
-                v: s.v,
-                a: s.a,
-            };
+            self.states[i] = Kinematics::from(s);
             self.count += 1;
         }
     }

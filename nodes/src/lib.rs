@@ -15,7 +15,7 @@
 //!    they have arrived before anything depends on them.
 //! 3. `Control::Start`, then tick k for k = 0..K-1: every vehicle, once it
 //!    holds the step-k states it reads, steps its law (the same
-//!    [`platoon_model::engine::StepRule::next_state`] the inline engine runs) and
+//!    [`platoon_model::step::StepRule::step`] the inline engine runs) and
 //!    publishes its step-(k+1) state; the clock sends tick k+1 only when all N
 //!    step-(k+1) states are in.
 //! 4. `Control::Stop` (or `Control::Error`): every node exits.

@@ -19,6 +19,7 @@ use std::time::Duration;
 use anyhow::Context;
 use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
 use platoon_model::run::RunSpec;
+use platoon_recordings::writer::Channel;
 use platoon_recordings::RecordingWriter;
 use tokio::sync::watch;
 use zenoh::pubsub::Publisher;
@@ -45,14 +46,13 @@ const GRACE: Duration = Duration::from_secs(2);
 /// Messages for the writer thread, their payloads in one buffer.
 #[derive(Debug, Default)]
 struct Batch {
-    /// Channel index (vehicles 0..N, then the clock, then control), log
-    /// time, and the payload's bytes in `bytes`.
-    records: Vec<(usize, u64, Range<usize>)>,
+    /// Channel, log time, and the payload's bytes in `bytes`.
+    records: Vec<(Channel, u64, Range<usize>)>,
     bytes: Vec<u8>,
 }
 
 impl Batch {
-    fn push(&mut self, channel: usize, log_time: u64, payload: &[u8]) {
+    fn push(&mut self, channel: Channel, log_time: u64, payload: &[u8]) {
         let start = self.bytes.len();
         self.bytes.extend_from_slice(payload);
         self.records
@@ -63,15 +63,6 @@ impl Batch {
         self.records.clear();
         self.bytes.clear();
     }
-}
-
-/// Which of the run's topics a sample came on.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-enum Topic {
-    State(u32),
-    Clock,
-    Control,
-    Other,
 }
 
 /// How the run is ending, as the callbacks see it.
@@ -140,74 +131,95 @@ impl Recorder {
         self.last_step.len()
     }
 
-    fn topic(&self, key: &str) -> Topic {
+    /// Which of the run's channels a sample's key is, if any.
+    fn channel(&self, key: &str) -> Option<Channel> {
         if let Some(id) = topics::vehicle_of_state_key(&self.run, key) {
-            Topic::State(id)
+            Some(Channel::State(id))
         } else if key == self.clock_key {
-            Topic::Clock
+            Some(Channel::Clock)
         } else if key == self.control_key {
-            Topic::Control
+            Some(Channel::Control)
         } else {
-            Topic::Other
+            None
         }
     }
 
     fn handle(&mut self, key: &str, payload: &[u8]) -> Answer {
-        let mut answer = Answer::default();
-        let (n, steps) = (self.vehicles(), self.spec.scenario.steps());
-        match self.topic(key) {
-            Topic::Control => match codec::decode::<Control>(payload) {
-                Ok(Control::Hello) => answer.ready = self.started == n,
-                Ok(control) => {
-                    self.batch
-                        .push(n + 1, self.spec.log_time(self.current_step), payload);
-                    let ended = match control {
-                        Control::Stop => Some((Ended::Stopped, GRACE)),
-                        Control::Error { message } => Some((Ended::Aborted(message), GRACE / 10)),
-                        _ => None,
-                    };
-                    if let Some(ended) = ended {
-                        answer.ending = Some(Ending {
-                            ended: Some(ended),
-                            all_in: self.finished == n,
-                        });
-                    }
-                    self.hand_over();
-                }
+        match self.channel(key) {
+            Some(Channel::Control) => match codec::decode::<Control>(payload) {
+                Ok(control) => return self.control(control, payload),
                 Err(e) => self.malformed(format!("control message: {e}")),
             },
-            Topic::Clock => match codec::decode::<Tick>(payload) {
+            Some(Channel::Clock) => match codec::decode::<Tick>(payload) {
                 Ok(tick) => {
-                    self.batch.push(n, self.spec.log_time(tick.step), payload);
+                    let log_time = self.spec.log_time(tick.step);
+                    self.batch.push(Channel::Clock, log_time, payload);
                     self.hand_over();
                 }
                 Err(e) => self.malformed(format!("tick: {e}")),
             },
-            Topic::State(id) => match codec::decode::<VehicleState>(payload) {
-                Ok(state) if state.id == id && (id as usize) < n => {
-                    let last = &mut self.last_step[id as usize];
-                    if last.is_none_or(|l| state.step > l) {
-                        self.started += usize::from(last.is_none());
-                        *last = Some(state.step);
-                        self.current_step = self.current_step.max(state.step);
-                        let log_time = self.spec.log_time(state.step);
-                        self.batch.push(id as usize, log_time, payload);
-                        if state.step == steps {
-                            self.finished += 1;
-                            if self.finished == n {
-                                answer.ending = Some(Ending {
-                                    ended: None,
-                                    all_in: true,
-                                });
-                            }
-                        }
-                    }
+            Some(Channel::State(id)) => match codec::decode::<VehicleState>(payload) {
+                Ok(state) if state.id == id && (id as usize) < self.vehicles() => {
+                    return self.state(state, payload)
                 }
                 Ok(_) | Err(_) => self.malformed(format!("state of vehicle {id}")),
             },
-            Topic::Other => {}
+            None => {}
         }
-        answer
+        Answer::default()
+    }
+
+    /// Hello is answered (once every step-0 state is in), not recorded; the
+    /// rest is recorded, and Stop or Error starts the ending.
+    fn control(&mut self, control: Control, payload: &[u8]) -> Answer {
+        let n = self.vehicles();
+        let ended = match control {
+            Control::Hello => {
+                return Answer {
+                    ready: self.started == n,
+                    ending: None,
+                }
+            }
+            Control::Stop => Some((Ended::Stopped, GRACE)),
+            Control::Error { message } => Some((Ended::Aborted(message), GRACE / 10)),
+            Control::Start { .. } => None,
+        };
+        let log_time = self.spec.log_time(self.current_step);
+        self.batch.push(Channel::Control, log_time, payload);
+        self.hand_over();
+        Answer {
+            ready: false,
+            ending: ended.map(|ended| Ending {
+                ended: Some(ended),
+                all_in: self.finished == n,
+            }),
+        }
+    }
+
+    /// Records each vehicle's state of a step once (vehicles repeat their
+    /// step-0 state at every Hello); the last step's of every vehicle means
+    /// all are in.
+    fn state(&mut self, state: VehicleState, payload: &[u8]) -> Answer {
+        let last = &mut self.last_step[state.id as usize];
+        if last.is_some_and(|l| state.step <= l) {
+            return Answer::default();
+        }
+        self.started += usize::from(last.is_none());
+        *last = Some(state.step);
+        self.current_step = self.current_step.max(state.step);
+        let log_time = self.spec.log_time(state.step);
+        self.batch.push(Channel::State(state.id), log_time, payload);
+        if state.step == self.spec.scenario.steps() {
+            self.finished += 1;
+        }
+        let all_in = state.step == self.spec.scenario.steps() && self.finished == self.vehicles();
+        Answer {
+            ready: false,
+            ending: all_in.then_some(Ending {
+                ended: None,
+                all_in: true,
+            }),
+        }
     }
 
     /// The clock's token vanished: after the last step that is the end of
@@ -292,35 +304,25 @@ impl Node {
     }
 }
 
-/// Records run `spec` into `writer` (created first, so that a path that
-/// cannot be written fails before the run starts) until the run ends;
-/// `cancel` (Ctrl-C of a recorder started by hand) finishes the file at once.
-pub async fn run(
-    session: Session,
-    spec: Arc<RunSpec>,
+/// The writer thread: it writes the batches it is sent, sends them back
+/// for reuse, and finishes the file once the sender is gone.
+#[allow(clippy::type_complexity)]
+fn spawn_writer(
     mut writer: RecordingWriter,
-    cancel: impl std::future::Future<Output = ()>,
-) -> anyhow::Result<RecorderReport> {
-    let run = spec.run.clone();
-    let n = spec.roster.ring.vehicles;
-    let path = writer.path().to_path_buf();
-    // Channels in a fixed order: vehicles, clock, control.
-    let mut channels = Vec::with_capacity(n as usize + 2);
-    for id in 0..n {
-        channels.push(writer.channel(&topics::vehicle_state(&run, id))?);
-    }
-    channels.push(writer.channel(&topics::clock(&run))?);
-    channels.push(writer.channel(&topics::control(&run))?);
+) -> anyhow::Result<(
+    std_mpsc::Sender<Batch>,
+    std_mpsc::Receiver<Batch>,
+    std::thread::JoinHandle<anyhow::Result<u64>>,
+)> {
     let (to_writer, batches) = std_mpsc::channel::<Batch>();
     let (to_reuse, spare) = std_mpsc::channel::<Batch>();
-    let writer_thread = std::thread::Builder::new()
+    let thread = std::thread::Builder::new()
         .name("recorder-writer".into())
         .spawn(move || -> anyhow::Result<u64> {
-            let mut writer = writer;
             let mut written = 0u64;
             for mut batch in batches {
                 for (channel, log_time, bytes) in batch.records.iter() {
-                    writer.write_to(channels[*channel], *log_time, &batch.bytes[bytes.clone()])?;
+                    writer.write(*channel, *log_time, &batch.bytes[bytes.clone()])?;
                     written += 1;
                 }
                 batch.clear();
@@ -331,7 +333,39 @@ pub async fn run(
             Ok(written)
         })
         .context("starting the recorder's writer thread")?;
+    Ok((to_writer, spare, thread))
+}
 
+/// Waits for the run's end (or `cancel`), then until every vehicle's last
+/// state is in or the grace period is over; how the run ended.
+async fn wait_for_end(
+    news: &mut watch::Receiver<Ending>,
+    cancel: impl std::future::Future<Output = ()>,
+) -> Ended {
+    let ended = tokio::select! {
+        ending = news.wait_for(|e| e.ended.is_some()) => match ending {
+            Ok(ending) => ending.ended.clone(),
+            Err(_) => Some((Ended::Aborted("the session closed".into()), Duration::ZERO)),
+        },
+        _ = cancel => Some((Ended::Aborted("interrupted".into()), Duration::ZERO)),
+    };
+    let (ended, grace) = ended.expect("waited for an end");
+    let _ = tokio::time::timeout(grace, news.wait_for(|e| e.all_in)).await;
+    ended
+}
+
+/// Records run `spec` into `writer` (created first, so that a path that
+/// cannot be written fails before the run starts) until the run ends;
+/// `cancel` (Ctrl-C of a recorder started by hand) finishes the file at once.
+pub async fn run(
+    session: Session,
+    spec: Arc<RunSpec>,
+    writer: RecordingWriter,
+    cancel: impl std::future::Future<Output = ()>,
+) -> anyhow::Result<RecorderReport> {
+    let run = spec.run.clone();
+    let path = writer.path().to_path_buf();
+    let (to_writer, spare, writer_thread) = spawn_writer(writer)?;
     let recorder = Arc::new(Mutex::new(Recorder::new(spec.clone(), to_writer, spare)));
     let (ending, mut news) = watch::channel(Ending::default());
     let node = Arc::new(Node {
@@ -369,17 +403,7 @@ pub async fn run(
         .await
         .map_err(zerr)?;
 
-    tokio::pin!(cancel);
-    let ended = tokio::select! {
-        ending = news.wait_for(|e| e.ended.is_some()) => match ending {
-            Ok(ending) => ending.ended.clone(),
-            Err(_) => Some((Ended::Aborted("the session closed".into()), Duration::ZERO)),
-        },
-        _ = &mut cancel => Some((Ended::Aborted("interrupted".into()), Duration::ZERO)),
-    };
-    let (ended, grace) = ended.expect("waited for an end");
-    // Until every vehicle's last state is in, or the grace period ends.
-    let _ = tokio::time::timeout(grace, news.wait_for(|e| e.all_in)).await;
+    let ended = wait_for_end(&mut news, cancel).await;
     drop(all);
     drop(clock_watch);
     let malformed = {
@@ -454,16 +478,16 @@ mod tests {
         let tick = codec::encode(&Tick { step: 0, t: 0.0 });
         r.handle(&topics::clock("r"), &tick);
         let batch = batches.try_recv().expect("a batch at the tick");
-        let written: Vec<(usize, &[u8])> = batch
+        let written: Vec<(Channel, &[u8])> = batch
             .records
             .iter()
             .map(|(channel, _, bytes)| (*channel, &batch.bytes[bytes.clone()]))
             .collect();
-        let expected: Vec<(usize, &[u8])> = vec![
-            (0, &zero[0].1),
-            (1, &zero[1].1),
-            (2, &zero[2].1),
-            (3, &tick),
+        let expected: Vec<(Channel, &[u8])> = vec![
+            (Channel::State(0), &zero[0].1),
+            (Channel::State(1), &zero[1].1),
+            (Channel::State(2), &zero[2].1),
+            (Channel::Clock, &tick),
         ];
         assert_eq!(written, expected);
         assert_eq!(r.malformed, 0);

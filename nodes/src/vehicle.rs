@@ -2,7 +2,7 @@
 //!
 //! It subscribes to exactly the states its roster entry reads, to the clock
 //! and to run control. On tick k, once it holds every step-k state it reads,
-//! it steps its law with [`StepRule::next_state`] (the inline engine's) and
+//! it steps its law with [`StepRule::step`] (the inline engine's) and
 //! publishes its step-(k+1) state. It never sees another vehicle's state
 //! except through the bus.
 //!
@@ -19,9 +19,9 @@ use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
 use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
-use platoon_model::engine::{Driver, StepRule};
 use platoon_model::ring::Ring;
 use platoon_model::run::RunSpec;
+use platoon_model::step::{Driver, StepRule};
 use platoon_model::v2v::Received;
 use platoon_model::Kinematics;
 use tokio::sync::watch;
@@ -107,7 +107,7 @@ impl Vehicle {
             step: 0,
             tick: None,
             neighbours: Neighbours::new(entry.reads.clone(), depth),
-            received: Received::new(entry.inputs.v2v_sources(id), |j| initial[j as usize]),
+            received: rule.received(&entry, &initial),
             malformed: 0,
             rule,
             ring,
@@ -119,12 +119,7 @@ impl Vehicle {
         let mut answer = Answer::default();
         match event {
             Event::State(s) => {
-                let state = Kinematics {
-                    x: s.x,
-                    v: s.v,
-                    a: s.a,
-                };
-                self.neighbours.insert(s.id, s.step, state);
+                self.neighbours.insert(s.id, s.step, Kinematics::from(&s));
             }
             Event::Tick(t) => self.tick = Some(t.step),
             Event::Control(Control::Hello) if self.step == 0 => {
@@ -173,18 +168,14 @@ impl Vehicle {
                 neighbours.get(j, step).expect("complete")
             }
         };
-        let link = self.rule.link;
-        self.own = if link.is_ideal() {
-            self.rule
-                .next_state(&self.driver, &self.ring, step, sensed, sensed)
-        } else {
-            self.received.update(&link, id, step, |j, m| {
-                neighbours.get(j, m).expect("held for the delay")
-            });
-            let received = &self.received;
-            self.rule
-                .next_state(&self.driver, &self.ring, step, sensed, |j| received.get(j))
-        };
+        self.own = self.rule.step(
+            &self.driver,
+            &self.ring,
+            step,
+            &mut self.received,
+            sensed,
+            |j, m| neighbours.get(j, m).expect("held for the delay"),
+        );
         self.step += 1;
         self.tick = None;
     }

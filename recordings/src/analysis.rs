@@ -1,4 +1,4 @@
-//! The summary of a run from its recording alone (MODEL.md sections 6-7),
+//! The summary of a run from its recording alone (docs/model.md sections 6-7),
 //! fed through the same metrics in the same order as the run itself, so it
 //! equals the run's summary to the last digit.
 
@@ -47,7 +47,8 @@ pub fn analyze(
     }
     let mut metrics = Metrics::new(spec.roster.ring(), scenario.warmup);
     let read = for_each_step(reader, |k, states| {
-        metrics.observe(scenario.time(k), states)
+        metrics.observe(scenario.time(k), states);
+        Ok::<(), RecordingError>(())
     })?;
     let warning = match read.truncated {
         Some(why) => Some(format!("{why}; analysed up to the last complete step")),

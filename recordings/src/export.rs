@@ -26,25 +26,16 @@ pub fn csv(recording: &Path, out: &Path) -> Result<StepsRead, RecordingError> {
     let spec = reader.spec().clone();
     let ring = spec.roster.ring();
     let mut file = BufWriter::new(File::create(out).map_err(io(out))?);
-    let mut failure = None;
     writeln!(file, "step,t,id,role,x,v,a,gap").map_err(io(out))?;
     let read = for_each_step(reader, |k, states| {
-        if failure.is_some() {
-            return;
-        }
         let t = spec.scenario.time(k);
         for (i, s) in states.iter().enumerate() {
             let gap = ring.gap_of(i as u32, states);
             let role = spec.roster.vehicles[i].role;
-            if let Err(e) = writeln!(file, "{k},{t},{i},{role},{},{},{},{gap}", s.x, s.v, s.a) {
-                failure = Some(e);
-                return;
-            }
+            writeln!(file, "{k},{t},{i},{role},{},{},{},{gap}", s.x, s.v, s.a).map_err(io(out))?;
         }
+        Ok(())
     })?;
-    if let Some(e) = failure {
-        return Err(io(out)(e));
-    }
     file.flush().map_err(io(out))?;
     Ok(read)
 }
@@ -100,11 +91,12 @@ pub fn json_mcap(recording: &Path, out: &Path) -> Result<u64, RecordingError> {
         path: name.clone(),
         reason: source,
     };
-    let mut writer = crate::writer::create_mcap(out, &spec, None)?;
+    let mut writer =
+        crate::writer::create_mcap(crate::writer::create_file(out)?, &spec, None).map_err(mcap)?;
     let mut schemas: HashMap<&'static str, u16> = HashMap::new();
     let mut channels: HashMap<String, u16> = HashMap::new();
     let mut written = 0u64;
-    while let Some(message) = reader.next_message() {
+    for message in &mut reader {
         let message = match message {
             Ok(m) => m,
             Err(RecordingError::Truncated { .. }) => break,

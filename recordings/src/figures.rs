@@ -70,7 +70,7 @@ pub fn draw(recording: &Path, out: &Path, kind: FigureKind) -> Result<(), Figure
     let mut lines: Vec<Vec<(f64, f64)>> = vec![Vec::new(); n];
     for_each_step(reader, |k, states| {
         if k % stride != 0 {
-            return;
+            return Ok::<(), RecordingError>(());
         }
         let t = spec.scenario.time(k);
         for (i, s) in states.iter().enumerate() {
@@ -80,6 +80,7 @@ pub fn draw(recording: &Path, out: &Path, kind: FigureKind) -> Result<(), Figure
                 FigureKind::Gap => lines[i].push((t, ring.gap_of(i as u32, states))),
             }
         }
+        Ok(())
     })?;
     let title = format!(
         "{}: {}, p = {}, {} veh/km",

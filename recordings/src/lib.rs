@@ -112,7 +112,7 @@ impl Kind {
             Kind::State => "little-endian, 44 bytes: u32 id, u64 step, f64 t, f64 x, f64 v, f64 a",
             Kind::Tick => "little-endian, 16 bytes: u64 step, f64 t",
             Kind::Control => {
-                "little-endian: u32 variant (0 Start{u64 steps}, 1 Stop, 2 Error{u64 len, utf-8 message})"
+                "little-endian: u32 variant (0 Start{u64 steps}, 1 Stop, 2 Error{u64 len, utf-8 message}, 3 Hello)"
             }
         }
     }

@@ -109,27 +109,6 @@ impl RecordingReader {
         self.state.messages
     }
 
-    /// The next message, None at the end, or an error (a truncated file
-    /// yields every message before the cut, then `Truncated`).
-    pub fn next_message(&mut self) -> Option<Result<RecordedMessage, RecordingError>> {
-        if let Some(message) = self.pending.take() {
-            return Some(Ok(message));
-        }
-        loop {
-            if self.done {
-                return None;
-            }
-            match self.next_record() {
-                Ok(Some(message)) => return Some(Ok(message)),
-                Ok(None) => {}
-                Err(e) => {
-                    self.done = true;
-                    return Some(Err(e));
-                }
-            }
-        }
-    }
-
     /// Reads one record: Some(message) for a message, None for anything else.
     fn next_record(&mut self) -> Result<Option<RecordedMessage>, RecordingError> {
         loop {
@@ -316,4 +295,29 @@ pub fn chunk_compression(path: &Path) -> Option<(usize, Vec<String>)> {
     kinds.sort();
     kinds.dedup();
     Some((summary.chunk_indexes.len(), kinds))
+}
+
+/// The messages in file order, then None; an error is an item (a truncated
+/// file yields every message before the cut, then `Truncated`, then None).
+impl Iterator for RecordingReader {
+    type Item = Result<RecordedMessage, RecordingError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        if let Some(message) = self.pending.take() {
+            return Some(Ok(message));
+        }
+        loop {
+            if self.done {
+                return None;
+            }
+            match self.next_record() {
+                Ok(Some(message)) => return Some(Ok(message)),
+                Ok(None) => {}
+                Err(e) => {
+                    self.done = true;
+                    return Some(Err(e));
+                }
+            }
+        }
+    }
 }

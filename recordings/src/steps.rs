@@ -23,7 +23,7 @@ struct Gathering {
     count: usize,
 }
 
-/// A recording's steps, pulled one at a time.
+/// A recording's steps, pulled one at a time (an [`Iterator`]).
 pub struct Steps {
     reader: RecordingReader,
     n: usize,
@@ -51,7 +51,7 @@ impl Steps {
     }
 
     /// The next complete step, None at the end (see [`Steps::read`]).
-    pub fn next_step(&mut self) -> Result<Option<(u64, Vec<Kinematics>)>, RecordingError> {
+    fn next_step(&mut self) -> Result<Option<(u64, Vec<Kinematics>)>, RecordingError> {
         loop {
             if let Some(entry) = self.pending.first_entry() {
                 if *entry.key() == self.next && entry.get().count == self.n {
@@ -63,7 +63,7 @@ impl Steps {
             if self.done {
                 return Ok(None);
             }
-            let message = match self.reader.next_message() {
+            let message = match self.reader.next() {
                 None => {
                     self.done = true;
                     continue;
@@ -90,11 +90,7 @@ impl Steps {
                 states: vec![Kinematics::default(); n],
                 count: 0,
             });
-            gathering.states[state.id as usize] = Kinematics {
-                x: state.x,
-                v: state.v,
-                a: state.a,
-            };
+            gathering.states[state.id as usize] = Kinematics::from(&state);
             gathering.count += 1;
         }
     }
@@ -108,16 +104,27 @@ impl Steps {
     }
 }
 
-/// Calls `each(k, states)` for every complete step k = 0, 1, ... in order.
-/// A truncated file ends the pass at its last complete step (reported in
-/// [`StepsRead::truncated`]); any other error is returned.
-pub fn for_each_step(
+/// Every complete step `(k, states)`, k = 0, 1, ... in order. A truncated
+/// file ends the steps at its last complete one (reported by
+/// [`Steps::read`]); any other error is an item.
+impl Iterator for Steps {
+    type Item = Result<(u64, Vec<Kinematics>), RecordingError>;
+
+    fn next(&mut self) -> Option<Self::Item> {
+        self.next_step().transpose()
+    }
+}
+
+/// Calls `each(k, states)` for every complete step k = 0, 1, ... in order;
+/// the first error, of the recording or of `each`, ends the pass.
+pub fn for_each_step<E: From<RecordingError>>(
     reader: RecordingReader,
-    mut each: impl FnMut(u64, &[Kinematics]),
-) -> Result<StepsRead, RecordingError> {
+    mut each: impl FnMut(u64, &[Kinematics]) -> Result<(), E>,
+) -> Result<StepsRead, E> {
     let mut steps = Steps::new(reader);
-    while let Some((k, states)) = steps.next_step()? {
-        each(k, &states);
+    for step in &mut steps {
+        let (k, states) = step?;
+        each(k, &states)?;
     }
     Ok(steps.read())
 }

@@ -1,40 +1,47 @@
-//! Writing a recording.
+//! Writing a recording: the one layout that `run --record` and the recorder
+//! node both write.
 
-use std::collections::{BTreeMap, HashMap};
+use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
+use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
 
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Attachment, Compression, WriteOptions, Writer};
+use platoon_messages::{codec, topics, Control, Tick};
+use platoon_model::engine::{self, Summary};
 use platoon_model::run::RunSpec;
 
 use crate::{Kind, RecordingError, FORMAT_VERSION};
 
-/// Creates an MCAP file (zstd chunks) whose first record is the `platoon`
+/// Creates `path` for writing, with its folder; a path that cannot be
+/// created is the user's [`RecordingError::Create`].
+pub(crate) fn create_file(path: &Path) -> Result<BufWriter<File>, RecordingError> {
+    let create = |reason| RecordingError::Create {
+        path: path.display().to_string(),
+        reason,
+    };
+    if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent).map_err(create)?;
+    }
+    let file = File::create(path).map_err(create)?;
+    Ok(BufWriter::with_capacity(1 << 20, file))
+}
+
+/// Starts an MCAP stream (zstd chunks) whose first record is the `platoon`
 /// metadata of `spec`; `format_version` marks a recording this crate reads.
-pub(crate) fn create_mcap(
-    path: &Path,
+pub(crate) fn create_mcap<W: Write + Seek>(
+    out: W,
     spec: &RunSpec,
     format_version: Option<u32>,
-) -> Result<Writer<BufWriter<File>>, RecordingError> {
-    let name = path.display().to_string();
-    let file = File::create(path).map_err(|source| RecordingError::Create {
-        path: name.clone(),
-        reason: source,
-    })?;
-    let mcap = |source| RecordingError::Mcap {
-        path: name.clone(),
-        reason: source,
-    };
+) -> Result<Writer<W>, mcap::McapError> {
     let mut writer = WriteOptions::new()
         .compression(Some(Compression::Zstd))
         .compression_threads(0)
         .compression_level(1)
         .profile("platoon")
         .library(concat!("platoon/", env!("CARGO_PKG_VERSION")))
-        .create(BufWriter::with_capacity(1 << 20, file))
-        .map_err(mcap)?;
+        .create(out)?;
     let mut metadata = BTreeMap::new();
     if let Some(version) = format_version {
         metadata.insert("format_version".to_string(), version.to_string());
@@ -48,41 +55,52 @@ pub(crate) fn create_mcap(
         "roster".to_string(),
         serde_json::to_string(&spec.roster).expect("serialisable"),
     );
-    writer
-        .write_metadata(&Metadata {
-            name: "platoon".into(),
-            metadata,
-        })
-        .map_err(mcap)?;
+    writer.write_metadata(&Metadata {
+        name: "platoon".into(),
+        metadata,
+    })?;
     Ok(writer)
 }
 
-/// An open recording. Dropping it without [`finish`](Self::finish) still
-/// closes the file properly (the mcap writer finishes on drop).
-pub struct RecordingWriter {
+/// One of a run's channels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Channel {
+    /// `platoon/<run>/vehicle/<id>/state`.
+    State(u32),
+    /// `platoon/<run>/clock`.
+    Clock,
+    /// `platoon/<run>/control`.
+    Control,
+}
+
+/// An open recording of one run, its channels laid out at creation: every
+/// vehicle's state in id order, then the clock, then control. Dropping it
+/// without [`finish`](Self::finish) still closes the stream properly (the
+/// mcap writer finishes on drop).
+pub struct RecordingWriter<W: Write + Seek = BufWriter<File>> {
     file: PathBuf,
-    path: String,
-    writer: Writer<BufWriter<File>>,
-    schemas: HashMap<&'static str, u16>,
-    channels: HashMap<String, u16>,
+    writer: Writer<W>,
+    /// Channel ids: the vehicles', then the clock's and control's.
+    channels: Vec<u16>,
     sequence: u32,
 }
 
 impl RecordingWriter {
-    /// Creates the file and writes the run's metadata and launch file.
+    /// Creates the file (and its folder) and writes the run's metadata,
+    /// launch file and channels.
     pub fn create(path: &Path, spec: &RunSpec) -> Result<RecordingWriter, RecordingError> {
-        let name = path.display().to_string();
-        if let Some(parent) = path.parent().filter(|p| !p.as_os_str().is_empty()) {
-            std::fs::create_dir_all(parent).map_err(|source| RecordingError::Create {
-                path: name.clone(),
-                reason: source,
-            })?;
-        }
-        let mut writer = create_mcap(path, spec, Some(FORMAT_VERSION))?;
-        let mcap = |source| RecordingError::Mcap {
-            path: name.clone(),
-            reason: source,
+        RecordingWriter::new(create_file(path)?, path, spec)
+    }
+}
+
+impl<W: Write + Seek> RecordingWriter<W> {
+    /// A recording of `spec` into `out`; `path` names it in errors.
+    pub fn new(out: W, path: &Path, spec: &RunSpec) -> Result<RecordingWriter<W>, RecordingError> {
+        let mcap = |reason| RecordingError::Mcap {
+            path: path.display().to_string(),
+            reason,
         };
+        let mut writer = create_mcap(out, spec, Some(FORMAT_VERSION)).map_err(mcap)?;
         writer
             .attach(&Attachment {
                 log_time: 0,
@@ -92,111 +110,119 @@ impl RecordingWriter {
                 data: spec.launch_file.as_bytes().into(),
             })
             .map_err(mcap)?;
+        let run = spec.run.as_str();
+        let mut schemas = BTreeMap::new();
+        let mut channels = Vec::with_capacity(spec.roster.ring.vehicles as usize + 2);
+        let topics = (0..spec.roster.ring.vehicles)
+            .map(|id| (Kind::State, topics::vehicle_state(run, id)))
+            .chain([
+                (Kind::Tick, topics::clock(run)),
+                (Kind::Control, topics::control(run)),
+            ]);
+        for (kind, topic) in topics {
+            let schema = match schemas.get(&kind.schema_name()) {
+                Some(&id) => id,
+                None => {
+                    let layout = kind.layout().as_bytes();
+                    let id = writer
+                        .add_schema(kind.schema_name(), "platoon-layout", layout)
+                        .map_err(mcap)?;
+                    schemas.insert(kind.schema_name(), id);
+                    id
+                }
+            };
+            channels.push(
+                writer
+                    .add_channel(schema, &topic, "bincode", &BTreeMap::new())
+                    .map_err(mcap)?,
+            );
+        }
         Ok(RecordingWriter {
             file: path.to_path_buf(),
-            path: name,
             writer,
-            schemas: HashMap::new(),
-            channels: HashMap::new(),
+            channels,
             sequence: 0,
         })
     }
 
-    /// Writes one message of `topic` at `log_time` (ns of simulated time).
-    pub fn write(
-        &mut self,
-        topic: &str,
-        log_time: u64,
-        payload: &[u8],
-    ) -> Result<(), RecordingError> {
-        let channel = self.channel(topic)?;
-        self.write_to(channel, log_time, payload)
-    }
-
-    /// The channel id of `topic`, added on first use.
     /// Where the recording goes.
     pub fn path(&self) -> &Path {
         &self.file
     }
 
-    pub fn channel(&mut self, topic: &str) -> Result<u16, RecordingError> {
-        match self.channels.get(topic) {
-            Some(&id) => Ok(id),
-            None => self.add_channel(topic),
+    fn error(&self, reason: mcap::McapError) -> RecordingError {
+        RecordingError::Mcap {
+            path: self.file.display().to_string(),
+            reason,
         }
     }
 
-    /// Writes one message to a channel from [`channel`](Self::channel).
-    pub fn write_to(
+    /// Writes one message at `log_time` (ns of simulated time).
+    pub fn write(
         &mut self,
-        channel: u16,
+        channel: Channel,
         log_time: u64,
         payload: &[u8],
     ) -> Result<(), RecordingError> {
+        let vehicles = self.channels.len() - 2;
+        let index = match channel {
+            Channel::State(id) => id as usize,
+            Channel::Clock => vehicles,
+            Channel::Control => vehicles + 1,
+        };
         self.sequence = self.sequence.wrapping_add(1);
+        let header = MessageHeader {
+            channel_id: self.channels[index],
+            sequence: self.sequence,
+            log_time,
+            publish_time: log_time,
+        };
         self.writer
-            .write_to_known_channel(
-                &MessageHeader {
-                    channel_id: channel,
-                    sequence: self.sequence,
-                    log_time,
-                    publish_time: log_time,
-                },
-                payload,
-            )
-            .map_err(|source| RecordingError::Mcap {
-                path: self.path.clone(),
-                reason: source,
-            })
-    }
-
-    fn add_channel(&mut self, topic: &str) -> Result<u16, RecordingError> {
-        let mcap = |source| RecordingError::Mcap {
-            path: self.path.clone(),
-            reason: source,
-        };
-        let schema = match Kind::of_topic(topic) {
-            Some(kind) => match self.schemas.get(kind.schema_name()) {
-                Some(&id) => id,
-                None => {
-                    let id = self
-                        .writer
-                        .add_schema(
-                            kind.schema_name(),
-                            "platoon-layout",
-                            kind.layout().as_bytes(),
-                        )
-                        .map_err(mcap)?;
-                    self.schemas.insert(kind.schema_name(), id);
-                    id
-                }
-            },
-            None => 0,
-        };
-        let id = self
-            .writer
-            .add_channel(schema, topic, "bincode", &BTreeMap::new())
-            .map_err(mcap)?;
-        self.channels.insert(topic.to_string(), id);
-        Ok(id)
+            .write_to_known_channel(&header, payload)
+            .map_err(|reason| self.error(reason))
     }
 
     /// Makes everything written so far durable (closes the current chunk).
     pub fn flush(&mut self) -> Result<(), RecordingError> {
-        self.writer.flush().map_err(|source| RecordingError::Mcap {
-            path: self.path.clone(),
-            reason: source,
-        })
+        self.writer.flush().map_err(|reason| self.error(reason))
     }
 
-    /// Writes the summary and closes the file.
+    /// Writes the summary and closes the stream.
     pub fn finish(mut self) -> Result<(), RecordingError> {
-        self.writer
-            .finish()
-            .map(|_| ())
-            .map_err(|source| RecordingError::Mcap {
-                path: self.path.clone(),
-                reason: source,
-            })
+        match self.writer.finish() {
+            Ok(_) => Ok(()),
+            Err(reason) => Err(self.error(reason)),
+        }
     }
+}
+
+/// Runs `spec` with the inline engine into `writer`, message for message
+/// what a launched run's recorder writes: Start, each step's states and
+/// tick, Stop.
+pub fn record_inline<W: Write + Seek>(
+    spec: &RunSpec,
+    mut writer: RecordingWriter<W>,
+) -> Result<Summary, RecordingError> {
+    let steps = spec.scenario.steps();
+    let start = codec::encode(&Control::Start { steps });
+    writer.write(Channel::Control, 0, &start)?;
+    let summary = engine::run_observed(&spec.scenario, &spec.roster, |k, states| {
+        let time = spec.log_time(k);
+        for (id, state) in (0..).zip(states) {
+            let message = spec.state_message(id, k, *state);
+            writer.write(Channel::State(id), time, &codec::encode(&message))?;
+        }
+        if k < steps {
+            let tick = Tick {
+                step: k,
+                t: spec.scenario.time(k),
+            };
+            writer.write(Channel::Clock, time, &codec::encode(&tick))?;
+        }
+        Ok::<(), RecordingError>(())
+    })?;
+    let stop = codec::encode(&Control::Stop);
+    writer.write(Channel::Control, spec.log_time(steps), &stop)?;
+    writer.finish()?;
+    Ok(summary)
 }

@@ -24,7 +24,7 @@ pub struct Args {
     /// Where the vehicle nodes run: tasks, workers:K or processes.
     #[arg(long, default_value = "tasks", value_parser = clap::value_parser!(Hosting))]
     hosting: Hosting,
-    /// The recording (default recordings/<name>-<run>.mcap).
+    /// The recording (default results/recordings/<run>.mcap).
     #[arg(long, value_name = "OUT.mcap")]
     record: Option<PathBuf>,
     /// Do not record.
@@ -65,6 +65,12 @@ pub fn default_run_id(name: &str) -> String {
     format!("{name}-{millis}")
 }
 
+/// Where a run's recording goes unless `--record` says: a folder for
+/// outputs, apart from the sources, named by the run id alone.
+pub fn default_recording(run: &str) -> PathBuf {
+    PathBuf::from("results/recordings").join(format!("{run}.mcap"))
+}
+
 pub fn timeout(key: &str, seconds: f64) -> anyhow::Result<Duration> {
     Duration::try_from_secs_f64(seconds)
         .ok()
@@ -90,7 +96,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     let record = (!args.no_record).then(|| {
         args.record
             .clone()
-            .unwrap_or_else(|| PathBuf::from(format!("recordings/{}-{run}.mcap", scenario.name)))
+            .unwrap_or_else(|| default_recording(&run))
     });
     let options = LaunchOptions {
         hosting: args.hosting,

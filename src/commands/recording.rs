@@ -26,7 +26,7 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
     let spec = reader.spec().clone();
     let mut topics: BTreeMap<String, (u64, u64, u64)> = BTreeMap::new();
     let mut truncated = None;
-    while let Some(message) = reader.next_message() {
+    for message in &mut reader {
         match message {
             Ok(m) => {
                 let entry = topics.entry(m.topic).or_insert((0, u64::MAX, 0));

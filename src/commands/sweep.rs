@@ -11,9 +11,10 @@ use std::time::Instant;
 
 use anyhow::Context;
 use platoon_model::engine::{self, Summary};
+use platoon_model::keys::KEYS;
 use platoon_model::metrics::{emission, nfr, vsp, Pollutant};
 use platoon_model::strategy::STRATEGIES;
-use platoon_model::sweep::{self, scenario_columns, Shard, SCENARIO_COLUMNS};
+use platoon_model::sweep::{self, scenario_columns, scenario_values, Shard};
 use platoon_recordings::plot::{self, Chart, Series, GREY, PALETTE};
 use rayon::prelude::*;
 
@@ -59,7 +60,7 @@ enum Action {
     Plot { dir: PathBuf },
 }
 
-/// Summary columns of a results file, after [`SCENARIO_COLUMNS`].
+/// Summary columns of a results file, after [`scenario_columns`].
 const SUMMARY_COLUMNS: [&str; 13] = [
     "cavs",
     "HV",
@@ -77,10 +78,8 @@ const SUMMARY_COLUMNS: [&str; 13] = [
 ];
 
 fn header() -> Vec<&'static str> {
-    SCENARIO_COLUMNS
-        .iter()
-        .chain(SUMMARY_COLUMNS.iter())
-        .copied()
+    scenario_columns()
+        .chain(SUMMARY_COLUMNS.iter().copied())
         .collect()
 }
 
@@ -130,11 +129,7 @@ fn read_results(path: &Path) -> anyhow::Result<Vec<csv::StringRecord>> {
 }
 
 fn key(record: &csv::StringRecord) -> String {
-    record
-        .iter()
-        .take(SCENARIO_COLUMNS.len())
-        .collect::<Vec<_>>()
-        .join(",")
+    record.iter().take(KEYS.len()).collect::<Vec<_>>().join(",")
 }
 
 pub fn main(args: Args) -> anyhow::Result<()> {
@@ -164,7 +159,7 @@ fn run(args: Args) -> anyhow::Result<()> {
         .enumerate()
         .filter(|(i, _)| args.shard.is_none_or(|s| s.contains(*i)))
         .map(|(_, row)| row)
-        .filter(|row| !done.contains(&scenario_columns(&row.scenario).join(",")))
+        .filter(|row| !done.contains(&scenario_values(&row.scenario).join(",")))
         .collect();
     let skipped = rows.len() - todo.len();
     eprintln!(
@@ -197,7 +192,7 @@ fn run(args: Args) -> anyhow::Result<()> {
                 todo.par_iter().for_each_with(sender, |sender, row| {
                     let summary = engine::run(&row.scenario);
                     let steps = (summary.steps + 1) * summary.vehicles as u64;
-                    let mut record: Vec<String> = scenario_columns(&row.scenario).into();
+                    let mut record = scenario_values(&row.scenario);
                     record.extend(summary_columns(&summary));
                     let _ = sender.send((record, steps));
                 })
@@ -268,7 +263,24 @@ const METRICS: [(&str, &str); 5] = [
 ];
 
 fn figures(dir: &Path) -> anyhow::Result<()> {
-    let records = read_results(&dir.join("results.csv"))?;
+    let points = read_points(&dir.join("results.csv"))?;
+    let figures = dir.join("figures");
+    std::fs::create_dir_all(&figures)?;
+    let mut drawn = 0;
+    for (metric, (name, label)) in METRICS.iter().enumerate() {
+        let charts = against_density(&points, metric, label);
+        drawn += draw_both(&figures, &format!("{name}_vs_density"), &charts, 3)?;
+        let charts = against_penetration(&points, metric, label);
+        drawn += draw_both(&figures, &format!("{name}_vs_penetration"), &charts, 3)?;
+    }
+    drawn += equilibrium(&figures)?;
+    eprintln!("{drawn} figures in {}", figures.display());
+    Ok(())
+}
+
+/// The rows of a results CSV as points of the figures.
+fn read_points(results: &Path) -> anyhow::Result<Vec<Point>> {
+    let records = read_results(results)?;
     let column = |name: &str| {
         header()
             .iter()
@@ -277,7 +289,7 @@ fn figures(dir: &Path) -> anyhow::Result<()> {
     };
     let number =
         |r: &csv::StringRecord, name: &str| r.get(column(name)).and_then(|v| v.parse::<f64>().ok());
-    let points: Vec<Point> = records
+    Ok(records
         .iter()
         .map(|r| Point {
             strategy: r[column("strategy")].to_string(),
@@ -291,84 +303,82 @@ fn figures(dir: &Path) -> anyhow::Result<()> {
                 number(r, "pm_g_per_km"),
             ],
         })
-        .collect();
-    let figures = dir.join("figures");
-    std::fs::create_dir_all(&figures)?;
+        .collect())
+}
+
+/// `metric` against density, a panel per p, with the pure-HV runs in each
+/// (Figs. 11, 13, 15, 17, 19).
+fn against_density(points: &[Point], metric: usize, label: &str) -> Vec<Chart> {
     let penetrations: BTreeSet<u64> = points
         .iter()
         .filter(|p| p.penetration > 0.0)
         .map(|p| (p.penetration * 100.0).round() as u64)
         .collect();
-    let mut drawn = 0;
-    for (m, (name, label)) in METRICS.iter().enumerate() {
-        let pure_hv: Vec<(f64, f64)> = sorted(
-            points
+    let pure_hv: Vec<(f64, f64)> = sorted(
+        points
+            .iter()
+            .filter(|p| p.penetration == 0.0)
+            .filter_map(|p| Some((p.density, p.values[metric]?))),
+    );
+    penetrations
+        .iter()
+        .map(|&pct| {
+            let p = pct as f64 / 100.0;
+            let mut series = strategy_series(
+                points,
+                |pt| (pt.penetration - p).abs() < 1e-9,
+                |pt| pt.density,
+                metric,
+            );
+            if !pure_hv.is_empty() {
+                series.push(Series {
+                    label: Some("all HV".into()),
+                    color: GREY,
+                    points: pure_hv.clone(),
+                });
+            }
+            Chart {
+                title: format!("p = {p}"),
+                x_label: "density (veh/km)".into(),
+                y_label: label.to_string(),
+                series,
+                legend_left: true,
+            }
+        })
+        .collect()
+}
+
+/// `metric` against p at 15, 55 and 95 veh/km, p = 0 being the pure-HV run
+/// (Figs. 12, 14, 16, 18, 20).
+fn against_penetration(points: &[Point], metric: usize, label: &str) -> Vec<Chart> {
+    [15.0, 55.0, 95.0]
+        .iter()
+        .filter(|&&d| points.iter().any(|p| p.density == d))
+        .map(|&d| {
+            let hv = points
                 .iter()
-                .filter(|p| p.penetration == 0.0)
-                .filter_map(|p| Some((p.density, p.values[m]?))),
-        );
-        // Against density, a panel per p (Figs. 11, 13, 15, 17, 19).
-        let charts: Vec<Chart> = penetrations
-            .iter()
-            .map(|&pct| {
-                let p = pct as f64 / 100.0;
-                let mut series = strategy_series(
-                    &points,
-                    |pt| (pt.penetration - p).abs() < 1e-9,
-                    |pt| pt.density,
-                    m,
-                );
-                if !pure_hv.is_empty() {
-                    series.push(Series {
-                        label: Some("all HV".into()),
-                        color: GREY,
-                        points: pure_hv.clone(),
-                    });
+                .find(|p| p.penetration == 0.0 && p.density == d)
+                .and_then(|p| p.values[metric]);
+            let mut series = strategy_series(
+                points,
+                |pt| pt.density == d && pt.penetration > 0.0,
+                |pt| pt.penetration,
+                metric,
+            );
+            if let Some(hv) = hv {
+                for s in &mut series {
+                    s.points.insert(0, (0.0, hv));
                 }
-                Chart {
-                    title: format!("p = {p}"),
-                    x_label: "density (veh/km)".into(),
-                    y_label: label.to_string(),
-                    series,
-                    legend_left: true,
-                }
-            })
-            .collect();
-        drawn += draw_both(&figures, &format!("{name}_vs_density"), &charts, 3)?;
-        // Against p at 15, 55 and 95 veh/km (Figs. 12, 14, 16, 18, 20); p = 0 is the pure-HV run.
-        let charts: Vec<Chart> = [15.0, 55.0, 95.0]
-            .iter()
-            .filter(|&&d| points.iter().any(|p| p.density == d))
-            .map(|&d| {
-                let hv = points
-                    .iter()
-                    .find(|p| p.penetration == 0.0 && p.density == d)
-                    .and_then(|p| p.values[m]);
-                let mut series = strategy_series(
-                    &points,
-                    |pt| pt.density == d && pt.penetration > 0.0,
-                    |pt| pt.penetration,
-                    m,
-                );
-                if let Some(hv) = hv {
-                    for s in &mut series {
-                        s.points.insert(0, (0.0, hv));
-                    }
-                }
-                Chart {
-                    title: format!("{d} veh/km"),
-                    x_label: "CAV penetration p".into(),
-                    y_label: label.to_string(),
-                    series,
-                    legend_left: false,
-                }
-            })
-            .collect();
-        drawn += draw_both(&figures, &format!("{name}_vs_penetration"), &charts, 3)?;
-    }
-    drawn += equilibrium(&figures)?;
-    eprintln!("{drawn} figures in {}", figures.display());
-    Ok(())
+            }
+            Chart {
+                title: format!("{d} veh/km"),
+                x_label: "CAV penetration p".into(),
+                y_label: label.to_string(),
+                series,
+                legend_left: false,
+            }
+        })
+        .collect()
 }
 
 fn sorted(points: impl Iterator<Item = (f64, f64)>) -> Vec<(f64, f64)> {

@@ -42,7 +42,7 @@ pub fn state_payloads(path: &Path) -> BTreeMap<u32, Vec<Vec<u8>>> {
     let mut reader = RecordingReader::open(path).expect("a readable recording");
     let run = reader.spec().run.clone();
     let mut states: BTreeMap<u32, Vec<Vec<u8>>> = BTreeMap::new();
-    while let Some(message) = reader.next_message() {
+    for message in &mut reader {
         let message = message.expect("a complete recording");
         if message.kind == Kind::State {
             let id = topics::vehicle_of_state_key(&run, &message.topic).expect("a state topic");

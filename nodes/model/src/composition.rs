@@ -1,4 +1,4 @@
-//! Who is HV, LV1, LV2 or PV (MODEL.md section 2, paper sections 3.3-3.4),
+//! Who is HV, LV1, LV2 or PV (docs/model.md section 2, paper sections 3.3-3.4),
 //! and the theory it is compared with (Eqs. 1-6).
 
 use serde::{Deserialize, Serialize};
@@ -128,7 +128,7 @@ pub struct Placement {
     pub tail: Option<u32>,
 }
 
-/// Roles along the ring (MODEL.md section 2): along each maximal run of
+/// Roles along the ring (docs/model.md section 2): along each maximal run of
 /// consecutive CAVs, front to back, positions 1, S+1, 2S+1, ... lead (LV1
 /// behind an HV, LV2 behind a CAV), the others follow. A run may wrap the
 /// seam; when every vehicle is a CAV the run starts at vehicle 0 (an LV2).

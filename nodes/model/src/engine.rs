@@ -1,88 +1,18 @@
 //! The inline engine: every vehicle's law stepped in one loop over arrays,
-//! no bus. The Zenoh vehicle nodes step the same [`StepRule::next_state`].
+//! no bus. The Zenoh vehicle nodes step the same [`StepRule::step`].
+
+use std::convert::Infallible;
 
 use serde::{Deserialize, Serialize};
 
-use crate::laws::{CarFollowing, Law};
+use crate::laws::Law;
 use crate::metrics::{Figures, Metrics, Totals};
 use crate::ring::Ring;
-use crate::roster::{Inputs, RoleCounts, Roster};
-use crate::scenario::Perturbation;
+use crate::roster::{RoleCounts, Roster};
 use crate::scenario::Scenario;
-use crate::update::advance;
-use crate::update::Lag;
-use crate::v2v::{Link, Received};
+use crate::step::{Driver, StepRule};
+use crate::v2v::Received;
 use crate::Kinematics;
-
-/// How commands become motion in a run: the update scheme of MODEL.md
-/// section 3 with the section-10 extensions that act on it (a perturbation
-/// that overrides one vehicle's command, the CAVs' actuator lag).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct StepRule {
-    pub dt: f64,
-    lag: Option<Lag>,
-    perturbation: Option<Perturbation>,
-    /// The V2V link (MODEL.md 10).
-    pub link: Link,
-}
-
-impl StepRule {
-    pub fn new(scenario: &Scenario) -> StepRule {
-        StepRule {
-            dt: scenario.dt,
-            lag: (scenario.lag > 0.0).then(|| Lag::new(scenario.lag, scenario.dt)),
-            perturbation: (scenario.perturbation.duration > 0.0).then_some(scenario.perturbation),
-            link: Link::new(scenario),
-        }
-    }
-
-    /// One vehicle's step from step k: its command from the step-k states
-    /// (`state(id)`) and what it received by V2V (`v2v(id)`), then the
-    /// update. Inline and distributed modes share it.
-    #[inline]
-    pub fn next_state(
-        &self,
-        vehicle: &Driver,
-        ring: &Ring,
-        step: u64,
-        state: impl Fn(u32) -> Kinematics,
-        v2v: impl Fn(u32) -> Kinematics,
-    ) -> Kinematics {
-        let id = vehicle.id;
-        let t = step as f64 * self.dt;
-        let command = match self.perturbation {
-            Some(p) if p.vehicle == id && p.at <= t && t < p.at + p.duration => p.accel,
-            _ => vehicle
-                .law
-                .acceleration(&vehicle.inputs.situation(id, ring, &state, v2v)),
-        };
-        match self.lag {
-            Some(lag) if vehicle.lagged => lag.advance(state(id), command, self.dt),
-            _ => advance(state(id), command, self.dt),
-        }
-    }
-}
-
-/// One vehicle as the engine and the vehicle node step it.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Driver {
-    pub id: u32,
-    pub law: Law,
-    pub inputs: Inputs,
-    /// Whether the actuator lag applies (CAVs).
-    pub lagged: bool,
-}
-
-impl Driver {
-    pub fn new(vehicle: &crate::roster::Vehicle) -> Driver {
-        Driver {
-            id: vehicle.id,
-            law: Law::new(vehicle.law, vehicle.role),
-            inputs: vehicle.inputs,
-            lagged: vehicle.role.is_cav(),
-        }
-    }
-}
 
 /// The laws of a roster, one per vehicle.
 pub fn laws(roster: &Roster) -> Vec<Law> {
@@ -102,28 +32,27 @@ pub struct Engine {
     states: Vec<Kinematics>,
     next: Vec<Kinematics>,
     step: u64,
-    /// With a delayed or lossy link: the last `delay + 1` steps' states and
-    /// what each vehicle last received.
+    /// With a delayed or lossy link, the last `delay + 1` steps' states.
     history: Vec<Vec<Kinematics>>,
+    /// What each vehicle last received by V2V.
     received: Vec<Received>,
 }
 
 impl Engine {
-    /// The engine at step 0 (MODEL.md section 1 initial states).
+    /// The engine at step 0 (model section 1 initial states).
     pub fn new(scenario: &Scenario, roster: &Roster) -> Engine {
         let ring = roster.ring();
         let states = ring.initial_states();
         let rule = StepRule::new(scenario);
-        let (history, received) = if rule.link.is_ideal() {
-            (Vec::new(), Vec::new())
-        } else {
-            let depth = rule.link.delay as usize + 1;
-            let received = roster
-                .vehicles
-                .iter()
-                .map(|v| Received::new(v.inputs.v2v_sources(v.id), |j| states[j as usize]))
-                .collect();
-            (vec![states.clone(); depth], received)
+        let received = roster
+            .vehicles
+            .iter()
+            .map(|v| rule.received(v, &states))
+            .collect();
+        // A delayed or lossy link reads the last `delay + 1` steps' states.
+        let history = match rule.link.is_ideal() {
+            true => Vec::new(),
+            false => vec![states.clone(); rule.link.delay as usize + 1],
         };
         Engine {
             ring,
@@ -151,45 +80,32 @@ impl Engine {
     pub fn advance(&mut self) {
         let k = self.step;
         let states = &self.states;
-        if self.history.is_empty() {
-            for (driver, next) in self.drivers.iter().zip(self.next.iter_mut()) {
-                *next = self.rule.next_state(
-                    driver,
-                    &self.ring,
-                    k,
-                    |j| states[j as usize],
-                    |j| states[j as usize],
-                );
-            }
-        } else {
-            let depth = self.history.len() as u64;
-            self.history[(k % depth) as usize].copy_from_slice(states);
-            let history = &self.history;
-            for ((driver, next), received) in self
-                .drivers
-                .iter()
-                .zip(self.next.iter_mut())
-                .zip(self.received.iter_mut())
-            {
-                received.update(&self.rule.link, driver.id, k, |j, m| {
-                    history[(m % depth) as usize][j as usize]
-                });
-                let received = &*received;
-                *next = self.rule.next_state(
-                    driver,
-                    &self.ring,
-                    k,
-                    |j| states[j as usize],
-                    |j| received.get(j),
-                );
-            }
+        let depth = self.history.len().max(1) as u64;
+        if let Some(slot) = self.history.get_mut((k % depth) as usize) {
+            slot.copy_from_slice(states);
+        }
+        let history = &self.history;
+        for ((driver, next), received) in self
+            .drivers
+            .iter()
+            .zip(self.next.iter_mut())
+            .zip(self.received.iter_mut())
+        {
+            *next = self.rule.step(
+                driver,
+                &self.ring,
+                k,
+                received,
+                |j| states[j as usize],
+                |j, m| history[(m % depth) as usize][j as usize],
+            );
         }
         std::mem::swap(&mut self.states, &mut self.next);
         self.step += 1;
     }
 }
 
-/// What a run reports (DESIGN.md, summary contract).
+/// What a run reports (the summary contract of the README).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub name: String,
@@ -226,29 +142,31 @@ impl Summary {
 /// Runs a validated scenario to the end.
 pub fn run(scenario: &Scenario) -> Summary {
     let roster = Roster::build(scenario);
-    run_observed(scenario, &roster, |_, _| {})
+    let Ok(summary) = run_observed(scenario, &roster, |_, _| Ok::<(), Infallible>(()));
+    summary
 }
 
 /// Runs a scenario with its roster, showing `observe` every step's states
-/// (k = 0..K) before they are used, e.g. to record them.
-pub fn run_observed(
+/// (k = 0..K) before they are used, e.g. to record them; the first error
+/// of `observe` ends the run.
+pub fn run_observed<E>(
     scenario: &Scenario,
     roster: &Roster,
-    mut observe: impl FnMut(u64, &[Kinematics]),
-) -> Summary {
+    mut observe: impl FnMut(u64, &[Kinematics]) -> Result<(), E>,
+) -> Result<Summary, E> {
     let mut engine = Engine::new(scenario, roster);
     let mut metrics = Metrics::new(roster.ring(), scenario.warmup);
     let steps = scenario.steps();
     loop {
         let k = engine.step();
         metrics.observe(scenario.time(k), engine.states());
-        observe(k, engine.states());
+        observe(k, engine.states())?;
         if k == steps {
             break;
         }
         engine.advance();
     }
-    Summary::new(scenario, roster, metrics.per_vehicle())
+    Ok(Summary::new(scenario, roster, metrics.per_vehicle()))
 }
 
 #[cfg(test)]
@@ -412,7 +330,11 @@ mod tests {
         let s = scenario(&["vehicles=10", "duration=1", "warmup=0.5"]);
         let roster = Roster::build(&s);
         let mut per_step = Vec::new();
-        let summary = run_observed(&s, &roster, |k, states| per_step.push((k, states.to_vec())));
+        let summary = run_observed(&s, &roster, |k, states| {
+            per_step.push((k, states.to_vec()));
+            Ok::<(), Infallible>(())
+        })
+        .unwrap();
         assert_eq!(per_step.len(), 11);
         let mut expected = vec![Totals::default(); 10];
         for (k, states) in &per_step {

@@ -2,7 +2,7 @@
 //! of the traffic, the update scheme, the fuel and emission metrics, and the
 //! inline engine that steps them all in one loop.
 //!
-//! Everything here is a pure function of its inputs (MODEL.md is the
+//! Everything here is a pure function of its inputs (docs/model.md is the
 //! specification; equation numbers are the paper's). The Zenoh nodes call the
 //! very same functions, which is why inline and distributed runs agree to the
 //! bit.
@@ -20,6 +20,7 @@
 
 pub mod composition;
 pub mod engine;
+pub mod keys;
 pub mod laws;
 pub mod metrics;
 pub mod random;
@@ -28,13 +29,21 @@ pub mod roster;
 pub mod run;
 pub mod scenario;
 pub mod stability;
+pub mod step;
 pub mod strategy;
 pub mod sweep;
 pub mod topology;
 pub mod update;
 pub mod v2v;
 
-/// Every vehicle's length `L` (m), MODEL.md section 1.
+/// Input the user got wrong that is no scenario key: a flag, an id, a
+/// file. The command line reports it with exit code 2, like a
+/// [`scenario::ScenarioError`].
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct BadInput(pub String);
+
+/// Every vehicle's length `L` (m), docs/model.md section 1.
 pub const VEHICLE_LENGTH: f64 = 5.0;
 
 /// Position, speed and realised acceleration of one vehicle at one step.
@@ -46,4 +55,14 @@ pub struct Kinematics {
     pub v: f64,
     /// Acceleration realised over the last interval (m/s²).
     pub a: f64,
+}
+
+impl From<&platoon_messages::VehicleState> for Kinematics {
+    fn from(state: &platoon_messages::VehicleState) -> Kinematics {
+        Kinematics {
+            x: state.x,
+            v: state.v,
+            a: state.a,
+        }
+    }
 }

@@ -1,4 +1,4 @@
-//! Fuel, emissions and safety figures (MODEL.md sections 6-7), accumulated
+//! Fuel, emissions and safety figures (docs/model.md sections 6-7), accumulated
 //! while a run goes so a one-hour run needs no stored trajectory.
 //!
 //! Sums are kept per vehicle in step order and combined in vehicle order, so

@@ -36,7 +36,7 @@ fn unit(bits: u64) -> f64 {
 }
 
 /// A uniform draw in [0, 1) that is a pure function of its arguments, for
-/// draws that must agree wherever they are made (message loss, MODEL.md 10).
+/// draws that must agree wherever they are made (message loss, docs/model.md section 10).
 pub fn uniform_hash(seed: u64, words: &[u64]) -> f64 {
     let mut z = mix(seed ^ 0x5851_F42D_4C95_7F2D);
     for &w in words {

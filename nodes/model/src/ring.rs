@@ -1,4 +1,4 @@
-//! Distances on the ring road (MODEL.md section 1).
+//! Distances on the ring road (docs/model.md section 1).
 
 use crate::{Kinematics, VEHICLE_LENGTH};
 

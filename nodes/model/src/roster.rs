@@ -45,7 +45,7 @@ impl Inputs {
         ids
     }
 
-    /// The vehicles whose states reach `own` by V2V (MODEL.md 10): the
+    /// The vehicles whose states reach `own` by V2V (docs/model.md section 10): the
     /// predecessor (for its acceleration), the leader, the vehicles of the
     /// gap behind. Sorted, without `own`.
     pub fn v2v_sources(&self, own: u32) -> Vec<u32> {
@@ -161,7 +161,7 @@ pub struct RingSpec {
 }
 
 impl Roster {
-    /// The roster of a scenario: composition (MODEL.md 2), laws (5), and
+    /// The roster of a scenario: composition (docs/model.md section 2), laws (5), and
     /// what each vehicle reads under the scenario's topology.
     pub fn build(scenario: &Scenario) -> Roster {
         let n = scenario.vehicle_count();

@@ -6,24 +6,16 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::strategy::{Strategy, STRATEGIES};
+use crate::keys::{self, Replay, KEYS};
+use crate::strategy::Strategy;
 use crate::topology::Topology;
-use crate::VEHICLE_LENGTH;
-
-/// The scenario keys, as the launch file's `[scenario]` table and `--set` name them.
-pub const SCENARIO_KEYS: &str = "name, ring_length, density, vehicles, penetration, \
-    platoon_size, platoon_intensity, strategy, duration, dt, warmup, seed, lag, delay_steps, loss";
-
-/// Keys of the other tables, set as `table.key`.
-pub const TABLE_KEYS: &str =
-    "topology.kind, perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel";
 
 /// A scenario that is wrong, with the key it concerns.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScenarioError {
-    #[error("unknown scenario key `{0}`; expected one of: {SCENARIO_KEYS} (or {TABLE_KEYS})")]
+    #[error("unknown scenario key `{0}`; expected one of: {keys}", keys = keys::names(|_| true))]
     UnknownKey(String),
-    #[error("unknown table `[{0}]` in the launch file; expected [scenario], [topology] or [perturbation]")]
+    #[error("unknown table `[{0}]`; expected {tables}", tables = table_list())]
     UnknownTable(String),
     #[error("`{key}` = {value} is invalid: expected {expected}")]
     BadValue {
@@ -33,11 +25,26 @@ pub enum ScenarioError {
     },
     #[error("malformed --set `{0}`: expected key=value, e.g. --set penetration=0.4")]
     MalformedSet(String),
-    #[error("launch file is not valid TOML: {0}")]
+    #[error("not valid TOML: {0}")]
     Toml(String),
+    #[error(
+        "`{key}` cannot change in a selective replay (recorded {recorded}, asked {asked}): \
+         the recorded traffic fixes it; a replay may set {free}",
+        free = keys::names(|key| key.replay == Replay::Free)
+    )]
+    FixedInReplay {
+        key: String,
+        recorded: String,
+        asked: String,
+    },
 }
 
-/// One run's configuration (DESIGN.md, scenario keys). All quantities SI.
+fn table_list() -> String {
+    let tables: Vec<String> = keys::tables().iter().map(|t| format!("[{t}]")).collect();
+    tables.join(", ")
+}
+
+/// One run's configuration (see [`crate::keys`]). All quantities SI.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
@@ -63,16 +70,16 @@ pub struct Scenario {
     pub warmup: f64,
     pub seed: u64,
     pub topology: Topology,
-    /// CAV actuator lag time constant (s); 0 turns it off (MODEL.md 10).
+    /// CAV actuator lag time constant (s); 0 turns it off (model section 10).
     #[serde(default)]
     pub lag: f64,
-    /// Age of V2V values in steps (MODEL.md 10).
+    /// Age of V2V values in steps (model section 10).
     #[serde(default)]
     pub delay_steps: u64,
-    /// Probability that a V2V message is lost, in [0, 1) (MODEL.md 10).
+    /// Probability that a V2V message is lost, in [0, 1) (model section 10).
     #[serde(default)]
     pub loss: f64,
-    /// A command override of one vehicle (MODEL.md 10); off while its duration is 0.
+    /// A command override of one vehicle (model section 10); off while its duration is 0.
     #[serde(default)]
     pub perturbation: Perturbation,
 }
@@ -121,10 +128,16 @@ impl Scenario {
         let table: toml::Table = text
             .parse()
             .map_err(|e: toml::de::Error| ScenarioError::Toml(e.message().to_string()))?;
+        Scenario::from_tables(&table)
+    }
+
+    /// The scenario of a launch file's tables: `[scenario]` and the tables
+    /// of the dotted keys (`[topology]`, `[perturbation]`).
+    pub fn from_tables(tables: &toml::Table) -> Result<Scenario, ScenarioError> {
         let mut scenario = Scenario::default();
-        for (name, value) in &table {
-            let entries = match (name.as_str(), value.as_table()) {
-                ("scenario" | "topology" | "perturbation", Some(entries)) => entries,
+        for (name, value) in tables {
+            let entries = match value.as_table() {
+                Some(entries) if keys::tables().contains(&name.as_str()) => entries,
                 _ => return Err(ScenarioError::UnknownTable(name.clone())),
             };
             for (key, value) in entries {
@@ -160,170 +173,48 @@ impl Scenario {
         self.apply(key, &parsed)
     }
 
-    fn apply(&mut self, key: &str, value: &toml::Value) -> Result<(), ScenarioError> {
-        match key {
-            "name" => self.name = string(key, value)?,
-            "ring_length" => self.ring_length = number(key, value)?,
-            "density" => self.density = number(key, value)?,
-            "vehicles" => self.vehicles = Some(count(key, value)?),
-            "penetration" => self.penetration = number(key, value)?,
-            "platoon_size" => self.platoon_size = count(key, value)?,
-            "platoon_intensity" => self.platoon_intensity = number(key, value)?,
-            "strategy" => {
-                let name = string(key, value)?;
-                self.strategy = Strategy::parse(&name)
-                    .ok_or_else(|| bad(key, value, format!("one of {}", STRATEGIES.join(", "))))?;
-            }
-            "duration" => self.duration = number(key, value)?,
-            "dt" => self.dt = number(key, value)?,
-            "warmup" => self.warmup = number(key, value)?,
-            "seed" => {
-                self.seed = value
-                    .as_integer()
-                    .and_then(|i| u64::try_from(i).ok())
-                    .ok_or_else(|| bad(key, value, "a whole number >= 0"))?
-            }
-            "topology.kind" => {
-                let name = string(key, value)?;
-                self.topology = Topology::parse(&name)
-                    .ok_or_else(|| bad(key, value, "one of paper, pf, plf, bd, bdl"))?;
-            }
-            "lag" => self.lag = number(key, value)?,
-            "delay_steps" => self.delay_steps = count(key, value)? as u64,
-            "loss" => self.loss = number(key, value)?,
-            "perturbation.vehicle" => self.perturbation.vehicle = count(key, value)?,
-            "perturbation.at" => self.perturbation.at = number(key, value)?,
-            "perturbation.duration" => self.perturbation.duration = number(key, value)?,
-            "perturbation.accel" => self.perturbation.accel = number(key, value)?,
-            _ => return Err(ScenarioError::UnknownKey(key.to_string())),
+    fn apply(&mut self, name: &str, value: &toml::Value) -> Result<(), ScenarioError> {
+        let key = keys::find(name).ok_or_else(|| ScenarioError::UnknownKey(name.to_string()))?;
+        key.read(self, value)
+            .map_err(|expected| ScenarioError::BadValue {
+                key: name.to_string(),
+                value: value.to_string(),
+                expected,
+            })
+    }
+
+    /// Checks every key's range (model sections 1-3 and 10), in the order of [`KEYS`].
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        for key in &KEYS {
+            key.check(self)
+                .map_err(|expected| ScenarioError::BadValue {
+                    key: key.name.to_string(),
+                    value: (key.show)(self),
+                    expected,
+                })?;
         }
         Ok(())
     }
 
-    /// Checks every key's range (MODEL.md sections 1-3).
-    pub fn validate(&self) -> Result<(), ScenarioError> {
-        let check = |ok: bool, key: &str, value: f64, expected: &str| {
-            if ok {
-                Ok(())
-            } else {
-                Err(ScenarioError::BadValue {
-                    key: key.into(),
-                    value: value.to_string(),
-                    expected: expected.into(),
-                })
+    /// The scenario of a selective replay of a run recorded with `self`:
+    /// `sets` may change how vehicles drive, not the recorded traffic.
+    pub fn replayed(&self, sets: &[String]) -> Result<Scenario, ScenarioError> {
+        let mut scenario = self.clone();
+        for set in sets {
+            scenario.assign(set)?;
+        }
+        scenario.validate()?;
+        for key in KEYS.iter().filter(|key| key.replay == Replay::Fixed) {
+            let (recorded, asked) = ((key.show)(self), (key.show)(&scenario));
+            if recorded != asked {
+                return Err(ScenarioError::FixedInReplay {
+                    key: key.name.to_string(),
+                    recorded,
+                    asked,
+                });
             }
-        };
-        let finite_positive = |x: f64| x.is_finite() && x > 0.0;
-        check(
-            finite_positive(self.ring_length),
-            "ring_length",
-            self.ring_length,
-            "a length > 0 (m)",
-        )?;
-        check(
-            finite_positive(self.density),
-            "density",
-            self.density,
-            "a density > 0 (veh/km)",
-        )?;
-        check(
-            (0.0..=1.0).contains(&self.penetration),
-            "penetration",
-            self.penetration,
-            "a share in [0, 1]",
-        )?;
-        check(
-            (0.0..=1.0).contains(&self.platoon_intensity),
-            "platoon_intensity",
-            self.platoon_intensity,
-            "an intensity in [0, 1]",
-        )?;
-        check(
-            self.platoon_size >= 1,
-            "platoon_size",
-            self.platoon_size as f64,
-            "a size >= 1",
-        )?;
-        check(finite_positive(self.dt), "dt", self.dt, "a step > 0 (s)")?;
-        check(
-            finite_positive(self.duration),
-            "duration",
-            self.duration,
-            "a duration > 0 (s)",
-        )?;
-        let steps = (self.duration / self.dt).round();
-        check(
-            (steps * self.dt - self.duration).abs() <= 1e-9 && steps >= 1.0,
-            "duration",
-            self.duration,
-            &format!("a whole number of steps of dt = {} s", self.dt),
-        )?;
-        check(
-            self.warmup.is_finite() && self.warmup >= 0.0 && self.warmup < self.duration,
-            "warmup",
-            self.warmup,
-            &format!("a time in [0, duration = {}) (s)", self.duration),
-        )?;
-        let n = self.vehicle_count();
-        let key = if self.vehicles.is_some() {
-            "vehicles"
-        } else {
-            "density"
-        };
-        let value = if self.vehicles.is_some() {
-            n as f64
-        } else {
-            self.density
-        };
-        check(n >= 2, key, value, "at least 2 vehicles on the ring")?;
-        check(
-            n as f64 * VEHICLE_LENGTH <= self.ring_length,
-            key,
-            value,
-            &format!(
-                "at most {} vehicles of 5 m on a {} m ring",
-                (self.ring_length / VEHICLE_LENGTH).floor(),
-                self.ring_length
-            ),
-        )?;
-        check(
-            self.lag.is_finite() && self.lag >= 0.0,
-            "lag",
-            self.lag,
-            "a time constant >= 0 (s; 0 = off)",
-        )?;
-        check(
-            (0.0..1.0).contains(&self.loss),
-            "loss",
-            self.loss,
-            "a probability in [0, 1)",
-        )?;
-        let p = &self.perturbation;
-        check(
-            p.at.is_finite() && p.at >= 0.0,
-            "perturbation.at",
-            p.at,
-            "a time >= 0 (s)",
-        )?;
-        check(
-            p.duration.is_finite() && p.duration >= 0.0,
-            "perturbation.duration",
-            p.duration,
-            "a duration >= 0 (s; 0 = off)",
-        )?;
-        check(
-            p.accel.is_finite(),
-            "perturbation.accel",
-            p.accel,
-            "an acceleration (m/s²)",
-        )?;
-        check(
-            p.duration == 0.0 || p.vehicle < n,
-            "perturbation.vehicle",
-            p.vehicle as f64,
-            &format!("a vehicle id below N = {n}"),
-        )?;
-        Ok(())
+        }
+        Ok(scenario)
     }
 
     /// N: `vehicles`, or `round(density * ring_length / 1000)`.
@@ -344,80 +235,6 @@ impl Scenario {
     pub fn time(&self, step: u64) -> f64 {
         step as f64 * self.dt
     }
-
-    /// The resolved scenario as a launch file (what a recording carries).
-    pub fn to_launch_file(&self) -> String {
-        let mut scenario = toml::Table::new();
-        scenario.insert("name".into(), self.name.clone().into());
-        scenario.insert("ring_length".into(), self.ring_length.into());
-        scenario.insert("density".into(), self.density.into());
-        if let Some(n) = self.vehicles {
-            scenario.insert("vehicles".into(), i64::from(n).into());
-        }
-        scenario.insert("penetration".into(), self.penetration.into());
-        scenario.insert("platoon_size".into(), i64::from(self.platoon_size).into());
-        scenario.insert("platoon_intensity".into(), self.platoon_intensity.into());
-        scenario.insert("strategy".into(), self.strategy.to_string().into());
-        scenario.insert("duration".into(), self.duration.into());
-        scenario.insert("dt".into(), self.dt.into());
-        scenario.insert("warmup".into(), self.warmup.into());
-        // TOML integers are i64; seeds above i64::MAX keep their bits.
-        scenario.insert("seed".into(), (self.seed as i64).into());
-        let mut topology = toml::Table::new();
-        topology.insert("kind".into(), self.topology.name().into());
-        if self.lag > 0.0 {
-            scenario.insert("lag".into(), self.lag.into());
-        }
-        if self.delay_steps > 0 {
-            scenario.insert("delay_steps".into(), (self.delay_steps as i64).into());
-        }
-        if self.loss > 0.0 {
-            scenario.insert("loss".into(), self.loss.into());
-        }
-        let mut file = toml::Table::new();
-        file.insert("scenario".into(), scenario.into());
-        file.insert("topology".into(), topology.into());
-        if self.perturbation != Perturbation::default() {
-            let p = &self.perturbation;
-            let mut perturbation = toml::Table::new();
-            perturbation.insert("vehicle".into(), i64::from(p.vehicle).into());
-            perturbation.insert("at".into(), p.at.into());
-            perturbation.insert("duration".into(), p.duration.into());
-            perturbation.insert("accel".into(), p.accel.into());
-            file.insert("perturbation".into(), perturbation.into());
-        }
-        file.to_string()
-    }
-}
-
-fn bad(key: &str, value: &toml::Value, expected: impl Into<String>) -> ScenarioError {
-    ScenarioError::BadValue {
-        key: key.into(),
-        value: value.to_string(),
-        expected: expected.into(),
-    }
-}
-
-fn number(key: &str, value: &toml::Value) -> Result<f64, ScenarioError> {
-    match value {
-        toml::Value::Float(x) => Ok(*x),
-        toml::Value::Integer(i) => Ok(*i as f64),
-        _ => Err(bad(key, value, "a number")),
-    }
-}
-
-fn count(key: &str, value: &toml::Value) -> Result<u32, ScenarioError> {
-    value
-        .as_integer()
-        .and_then(|i| u32::try_from(i).ok())
-        .ok_or_else(|| bad(key, value, "a whole number >= 0"))
-}
-
-fn string(key: &str, value: &toml::Value) -> Result<String, ScenarioError> {
-    value
-        .as_str()
-        .map(str::to_string)
-        .ok_or_else(|| bad(key, value, "a string"))
 }
 
 #[cfg(test)]
@@ -463,8 +280,20 @@ mod tests {
         s.assign("perturbation.accel=-3").unwrap();
         assert_eq!((s.penetration, s.vehicle_count()), (0.4, 12));
         assert_eq!(s.topology, Topology::Pf);
-        // The resolved file reads back as the same scenario.
-        assert_eq!(Scenario::from_launch_file(&s.to_launch_file()).unwrap(), s);
+        // A launch file's [perturbation] table sets the dotted keys.
+        let p =
+            Scenario::from_launch_file("[perturbation]\nvehicle = 3\nduration = 2\naccel = -3\n")
+                .unwrap()
+                .perturbation;
+        assert_eq!(
+            p,
+            Perturbation {
+                vehicle: 3,
+                at: 0.0,
+                duration: 2.0,
+                accel: -3.0
+            }
+        );
     }
 
     #[test]
@@ -541,6 +370,40 @@ mod tests {
         );
         // A duration within 1e-9 of whole steps is fine: 0.3 / 0.1 is 2.9999...
         assert!(with(&["duration=0.3", "warmup=0"]).is_ok());
+    }
+
+    #[test]
+    fn a_replay_may_change_how_vehicles_drive_but_not_the_traffic() {
+        let recorded = Scenario::default();
+        let sets = |sets: &[&str]| sets.iter().map(|s| s.to_string()).collect::<Vec<_>>();
+        let replayed = recorded
+            .replayed(&sets(&[
+                "strategy=BS-CS",
+                "delay_steps=3",
+                "perturbation.accel=-2",
+            ]))
+            .unwrap();
+        assert_eq!(replayed.strategy.to_string(), "BS-CS");
+        assert_eq!(replayed.delay_steps, 3);
+        // The same N by another key is the same traffic.
+        assert!(recorded.replayed(&sets(&["vehicles=55"])).is_ok());
+        assert_eq!(
+            recorded.replayed(&sets(&["penetration=0.8"])).unwrap_err(),
+            ScenarioError::FixedInReplay {
+                key: "penetration".into(),
+                recorded: "0.6".into(),
+                asked: "0.8".into()
+            }
+        );
+        let message = recorded
+            .replayed(&sets(&["vehicles=40"]))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            message.starts_with("`vehicles` cannot change in a selective replay (recorded 55, asked 40)")
+                && message.ends_with("a replay may set name, strategy, topology.kind, warmup, lag, delay_steps, loss, perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel"),
+            "{message}"
+        );
     }
 
     #[test]

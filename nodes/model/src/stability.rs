@@ -1,4 +1,4 @@
-//! String stability of a homogeneous flow (MODEL.md section 9, paper Eqs.
+//! String stability of a homogeneous flow (docs/model.md section 9, paper Eqs.
 //! 22-26), from partial derivatives of the implemented laws taken
 //! numerically, so the check can never drift from the code.
 
@@ -79,7 +79,7 @@ pub fn equilibrium_gap(law: &Law, speed: f64) -> Option<f64> {
 /// The partial derivatives of `law` at its equilibrium at `speed`, by central
 /// differences. Leader and follower information is absent (a homogeneous
 /// predecessor-following flow: CS is Eq. 9 without the leader terms, BS is
-/// Eq. 28 with `lambda = 0`).
+/// Eq. 27 with `lambda = 0`).
 pub fn partials(law: &Law, speed: f64) -> Option<Partials> {
     let gap = equilibrium_gap(law, speed)?;
     let h = 1e-5;

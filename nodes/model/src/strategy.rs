@@ -34,8 +34,8 @@ impl Strategy {
         }
         let (leader, follower) = name.split_once('-')?;
         Some(Strategy {
-            leader: law(leader)?,
-            follower: law(follower)?,
+            leader: LawKind::parse(leader)?,
+            follower: LawKind::parse(follower)?,
         })
     }
 
@@ -45,17 +45,6 @@ impl Strategy {
             .iter()
             .map(|name| Strategy::parse(name).expect("listed strategies parse"))
     }
-}
-
-fn law(name: &str) -> Option<LawKind> {
-    Some(match name {
-        "CS" => LawKind::CS,
-        "CTG" => LawKind::CTG,
-        "VTG1" => LawKind::VTG1,
-        "VTG2" => LawKind::VTG2,
-        "BS" => LawKind::BS,
-        _ => return None,
-    })
 }
 
 impl std::fmt::Display for Strategy {

@@ -13,8 +13,11 @@
 //! density = [15, 55, 95]
 //! ```
 //!
-//! Axis names are scenario keys or `topology.kind`.
+//! Axis names are any scenario key (dotted for the other tables:
+//! `topology.kind`, `perturbation.at`); fixed values sit in the tables of a
+//! launch file.
 
+use crate::keys::KEYS;
 use crate::scenario::{Scenario, ScenarioError};
 
 /// One run of a sweep: its scenario and the axis values that made it.
@@ -30,10 +33,8 @@ pub struct Row {
 pub enum GridError {
     #[error("grid file is not valid TOML: {0}")]
     Toml(String),
-    #[error(
-        "unknown table `[{0}]` in the grid file; expected [scenario], [topology] and [[grid]]"
-    )]
-    UnknownTable(String),
+    #[error("`grid` must be an array of [[grid]] blocks of axes")]
+    NotBlocks,
     #[error("grid axis `{0}` is empty: give it at least one value")]
     EmptyAxis(String),
     #[error("grid axis `{0}` must be an array of values")]
@@ -53,22 +54,17 @@ pub fn rows(text: &str, sets: &[String]) -> Result<Vec<Row>, GridError> {
         .map_err(|e: toml::de::Error| GridError::Toml(e.message().to_string()))?;
     let blocks = match table.remove("grid") {
         Some(toml::Value::Array(blocks)) if !blocks.is_empty() => blocks,
-        Some(_) => return Err(GridError::UnknownTable("grid".into())),
+        Some(_) => return Err(GridError::NotBlocks),
         None => return Err(GridError::NoGrid),
     };
-    for name in table.keys() {
-        if name != "scenario" && name != "topology" {
-            return Err(GridError::UnknownTable(name.clone()));
-        }
-    }
-    let mut base = Scenario::from_launch_file(&toml::to_string(&table).expect("a table prints"))?;
+    let mut base = Scenario::from_tables(&table)?;
     for set in sets {
         base.assign(set)?;
     }
     let mut rows = Vec::new();
     for block in blocks {
         let toml::Value::Table(block) = block else {
-            return Err(GridError::UnknownTable("grid".into()));
+            return Err(GridError::NotBlocks);
         };
         let mut axes: Vec<(String, Vec<String>)> = Vec::new();
         for (key, values) in block {
@@ -122,55 +118,15 @@ pub fn rows(text: &str, sets: &[String]) -> Result<Vec<Row>, GridError> {
     Ok(rows)
 }
 
-/// The scenario columns of a results file, in order.
-pub const SCENARIO_COLUMNS: [&str; 20] = [
-    "name",
-    "strategy",
-    "topology.kind",
-    "penetration",
-    "density",
-    "vehicles",
-    "ring_length",
-    "platoon_size",
-    "platoon_intensity",
-    "duration",
-    "dt",
-    "warmup",
-    "seed",
-    "lag",
-    "delay_steps",
-    "loss",
-    "perturbation.vehicle",
-    "perturbation.at",
-    "perturbation.duration",
-    "perturbation.accel",
-];
+/// The scenario columns of a results file, in order: every key of [`KEYS`].
+pub fn scenario_columns() -> impl Iterator<Item = &'static str> {
+    KEYS.iter().map(|key| key.name)
+}
 
-/// A scenario's values for [`SCENARIO_COLUMNS`]. Joined, they identify a
+/// A scenario's values for [`scenario_columns`]. Joined, they identify a
 /// row of a results file, so a resumed sweep skips the rows it has.
-pub fn scenario_columns(s: &Scenario) -> [String; 20] {
-    [
-        s.name.clone(),
-        s.strategy.to_string(),
-        s.topology.to_string(),
-        s.penetration.to_string(),
-        s.density.to_string(),
-        s.vehicle_count().to_string(),
-        s.ring_length.to_string(),
-        s.platoon_size.to_string(),
-        s.platoon_intensity.to_string(),
-        s.duration.to_string(),
-        s.dt.to_string(),
-        s.warmup.to_string(),
-        s.seed.to_string(),
-        s.lag.to_string(),
-        s.delay_steps.to_string(),
-        s.loss.to_string(),
-        s.perturbation.vehicle.to_string(),
-        s.perturbation.at.to_string(),
-        s.perturbation.duration.to_string(),
-        s.perturbation.accel.to_string(),
-    ]
+pub fn scenario_values(s: &Scenario) -> Vec<String> {
+    KEYS.iter().map(|key| (key.show)(s)).collect()
 }
 
 /// A shard `I/N` (1 <= I <= N): rows i with i mod N = I - 1.
@@ -231,10 +187,21 @@ mod tests {
         let with_set = super::rows(GRID, &["seed=9".to_string()]).unwrap();
         assert!(with_set.iter().all(|r| r.scenario.seed == 9));
         assert_ne!(
-            scenario_columns(&rows[0].scenario),
-            scenario_columns(&rows[1].scenario)
+            scenario_values(&rows[0].scenario),
+            scenario_values(&rows[1].scenario)
         );
-        assert_eq!(scenario_columns(&rows[7].scenario)[5], "55");
+        let columns: Vec<_> = scenario_columns().collect();
+        let vehicles = columns.iter().position(|&c| c == "vehicles").unwrap();
+        assert_eq!(scenario_values(&rows[7].scenario)[vehicles], "55");
+        // Fixed values may sit in any table of a launch file, axes name any key.
+        let perturbed = super::rows(
+            "[perturbation]\nduration = 2\n[[grid]]\n\"perturbation.at\" = [5, 10]\n",
+            &[],
+        )
+        .unwrap();
+        assert_eq!(perturbed.len(), 2);
+        assert_eq!(perturbed[1].scenario.perturbation.at, 10.0);
+        assert_eq!(perturbed[1].scenario.perturbation.duration, 2.0);
     }
 
     #[test]
@@ -250,8 +217,9 @@ mod tests {
         assert_eq!(rows("[scenario]\n", &[]).unwrap_err(), GridError::NoGrid);
         assert_eq!(
             rows("[axes]\n[[grid]]\nseed=[1]\n", &[]).unwrap_err(),
-            GridError::UnknownTable("axes".into())
+            GridError::Scenario(ScenarioError::UnknownTable("axes".into()))
         );
+        assert_eq!(rows("grid = 3\n", &[]).unwrap_err(), GridError::NotBlocks);
         assert!(matches!(
             rows("[[grid]]\ndensty = [5]\n", &[]).unwrap_err(),
             GridError::Row { row: 1, source: ScenarioError::UnknownKey(k) } if k == "densty"

@@ -3,7 +3,7 @@
 //! The topology says what information is on offer; a law takes what it can
 //! use of it (CS uses the leader, BS the gap behind). A law that lacks what
 //! it would use degrades in one defined way: CS without the leader is Eq. (9)
-//! with `q3 = q4 = 0`, BS without the gap behind is Eq. (28) with
+//! with `q3 = q4 = 0`, BS without the gap behind is Eq. (27) with
 //! `lambda = 0`. Human drivers always read only their predecessor.
 
 use serde::{Deserialize, Serialize};
@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum Topology {
-    /// The paper's (MODEL.md section 5): CS followers read their leader
+    /// The paper's (docs/model.md section 5): CS followers read their leader
     /// (LPF); BS reads its own follower in BS-BS and, as a BS-CS leader,
     /// the gap behind its platoon's tail (the "extended vehicle").
     #[default]

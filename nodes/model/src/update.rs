@@ -1,4 +1,4 @@
-//! The update scheme (MODEL.md section 3): clamp the command, clamp the
+//! The update scheme (docs/model.md section 3): clamp the command, clamp the
 //! speed, record the acceleration actually realised, move trapezoidally.
 
 use crate::Kinematics;
@@ -29,7 +29,7 @@ pub fn integrate(state: Kinematics, a: f64, dt: f64) -> Kinematics {
     }
 }
 
-/// Actuator lag (MODEL.md section 10): the realised acceleration follows
+/// Actuator lag (docs/model.md section 10): the realised acceleration follows
 /// the clamped command through a first-order lag of time constant `eta`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Lag {

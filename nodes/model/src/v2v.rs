@@ -1,4 +1,4 @@
-//! The information split of MODEL.md section 10: a CAV senses its
+//! The information split of docs/model.md section 10: a CAV senses its
 //! predecessor's gap and speed on board (always current); everything else it
 //! reads comes by V2V, `delay_steps` old, and each message may be lost, in
 //! which case the receiver keeps the last value it received.

@@ -4,7 +4,7 @@
 
 use super::{CarFollowing, Situation};
 
-/// BDBM parameters (Table 3).
+/// BDBM parameters (Table 5).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bs {
     /// Time headway `T` (s).
@@ -35,10 +35,10 @@ impl Default for Bs {
 }
 
 impl Bs {
-    /// Eq. (28): `S = d0 + max(0, v T - v (vp - v)/(2 sqrt(a b)) + lambda (Df - gap))`.
+    /// Eq. (27): `S = d0 + max(0, v T - v (vp - v)/(2 sqrt(a b)) + lambda (Df - gap))`.
     ///
     /// Without a gap behind (a topology without the follower) the balance
-    /// term drops out: Eq. (28) with `lambda = 0`.
+    /// term drops out: Eq. (27) with `lambda = 0`.
     pub fn desired_gap(&self, s: &Situation) -> f64 {
         let balance = match s.gap_behind {
             Some(behind) => self.balance * (behind - s.gap),

@@ -4,7 +4,7 @@
 use super::{CarFollowing, Situation, STANDSTILL_GAP};
 use crate::VEHICLE_LENGTH;
 
-/// CS gains (Table 3). `d_{i,i-1} = 0`.
+/// CS gains (Table 2). `d_{i,i-1} = 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cs {
     pub q1: f64,

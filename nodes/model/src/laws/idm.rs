@@ -1,4 +1,4 @@
-//! The Intelligent Driver Model for human-driven vehicles (MODEL.md 4, a
+//! The Intelligent Driver Model for human-driven vehicles (docs/model.md section 4, a
 //! choice: the paper does not state its HV model). Treiber, Hennecke and
 //! Helbing (2000). A human driver reads only the predecessor (Assumption 1).
 

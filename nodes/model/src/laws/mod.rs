@@ -1,8 +1,11 @@
-//! The car-following laws (MODEL.md section 4), one per file behind one trait.
+//! The car-following laws (docs/model.md section 4), one per file behind one trait.
 //!
 //! A law is a pure function from what the vehicle knows at step k (its
-//! [`Situation`]) to its command. Adding a law is adding a file here and one
-//! arm in [`Law`].
+//! [`Situation`]) to its command. Adding a law is adding its file here, its
+//! name in [`LawKind`] (a variant, an entry of [`LawKind::ALL`] and an arm of
+//! [`LawKind::name`]) and its variant in [`Law`] (an arm of [`Law::new`] and
+//! one of the dispatch); its strategies are then names in
+//! [`crate::strategy::STRATEGIES`].
 
 mod bs;
 mod cs;
@@ -76,6 +79,21 @@ pub enum LawKind {
 }
 
 impl LawKind {
+    /// Every law.
+    pub const ALL: [LawKind; 6] = [
+        LawKind::IDM,
+        LawKind::CS,
+        LawKind::CTG,
+        LawKind::VTG1,
+        LawKind::VTG2,
+        LawKind::BS,
+    ];
+
+    /// The law named `name` (as [`name`](Self::name) gives it).
+    pub fn parse(name: &str) -> Option<LawKind> {
+        LawKind::ALL.into_iter().find(|kind| kind.name() == name)
+    }
+
     /// The name used in strategy names (`VTG1` in `VTG1-CS`).
     pub fn name(self) -> &'static str {
         match self {

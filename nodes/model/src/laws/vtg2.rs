@@ -5,7 +5,7 @@ use super::ctg::{ACCELERATION_GAIN, GAP_GAIN, SPEED_GAIN};
 use super::{CarFollowing, Situation};
 use crate::VEHICLE_LENGTH;
 
-/// VTG2 parameters (Table 3).
+/// VTG2 parameters (paper §4.3.2; the gains are Table 3's).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Vtg2 {
     /// Standstill spacing front to front `d_vtg2 = d0 + L` (m).

@@ -1,0 +1,454 @@
+//! The scenario keys, each described once.
+//!
+//! Everything that knows about a key comes from its entry in [`KEYS`]:
+//! reading it from a launch file or `--set`, checking its range, its column
+//! in a sweep's results, whether a selective replay may change it, the
+//! list in "unknown key" errors, and the table in the README (a test checks
+//! that the README shows [`markdown_table`]). Adding a key is adding its
+//! field to [`Scenario`] and its entry here.
+
+use crate::scenario::Scenario;
+use crate::strategy::{Strategy, STRATEGIES};
+use crate::topology::Topology;
+use crate::VEHICLE_LENGTH;
+
+/// What a selective replay (`replay --live`) may do with a key.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Replay {
+    /// The key changes how the live vehicles drive: a replay may set it.
+    Free,
+    /// The key fixes the recorded traffic: a replay keeps the recorded value.
+    Fixed,
+}
+
+/// One scenario key.
+#[derive(Clone, Copy)]
+pub struct Key {
+    /// As the launch file and `--set` name it: `density`, `topology.kind`
+    /// (a dotted name sits in the table before the dot).
+    pub name: &'static str,
+    /// What it means, with its unit and range (the README's words).
+    pub meaning: &'static str,
+    pub replay: Replay,
+    /// Reads a value; `Err` says what the key accepts.
+    read: fn(&mut Scenario, &toml::Value) -> Result<(), String>,
+    /// The value as text (a results column, the README's default).
+    pub show: fn(&Scenario) -> String,
+    /// Checks the value within the whole scenario; `Err` says what the key
+    /// accepts. A check that depends on another key's value passes while
+    /// that key is itself out of range, so the error names the right key.
+    check: fn(&Scenario) -> Result<(), String>,
+}
+
+impl Key {
+    /// The table a dotted key sits in (`topology` for `topology.kind`).
+    pub fn table(&self) -> &'static str {
+        self.name
+            .split_once('.')
+            .map_or("scenario", |(table, _)| table)
+    }
+
+    pub(crate) fn read(&self, scenario: &mut Scenario, value: &toml::Value) -> Result<(), String> {
+        (self.read)(scenario, value)
+    }
+
+    pub(crate) fn check(&self, scenario: &Scenario) -> Result<(), String> {
+        (self.check)(scenario)
+    }
+}
+
+impl std::fmt::Debug for Key {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Key").field("name", &self.name).finish()
+    }
+}
+
+/// The key named `name`, if any.
+pub fn find(name: &str) -> Option<&'static Key> {
+    KEYS.iter().find(|key| key.name == name)
+}
+
+/// The tables of a launch file: `scenario` and those of the dotted keys.
+pub fn tables() -> Vec<&'static str> {
+    let mut tables: Vec<&'static str> = Vec::new();
+    for key in &KEYS {
+        if !tables.contains(&key.table()) {
+            tables.push(key.table());
+        }
+    }
+    tables
+}
+
+/// The names of the keys a filter accepts, comma-separated.
+pub fn names(filter: impl Fn(&Key) -> bool) -> String {
+    KEYS.iter()
+        .filter(|key| filter(key))
+        .map(|key| key.name)
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The README's table of keys: name, default, meaning.
+pub fn markdown_table() -> String {
+    let defaults = Scenario::default();
+    let mut table = String::from("| key | default | meaning |\n| --- | --- | --- |\n");
+    for key in &KEYS {
+        table.push_str(&format!(
+            "| `{}` | {} | {} |\n",
+            key.name,
+            (key.show)(&defaults),
+            key.meaning
+        ));
+    }
+    table
+}
+
+fn number(value: &toml::Value) -> Result<f64, String> {
+    match value {
+        toml::Value::Float(x) => Ok(*x),
+        toml::Value::Integer(i) => Ok(*i as f64),
+        _ => Err("a number".into()),
+    }
+}
+
+fn count(value: &toml::Value) -> Result<u32, String> {
+    value
+        .as_integer()
+        .and_then(|i| u32::try_from(i).ok())
+        .ok_or_else(|| "a whole number >= 0".into())
+}
+
+fn text(value: &toml::Value) -> Result<String, String> {
+    value
+        .as_str()
+        .map(str::to_string)
+        .ok_or_else(|| "a string".into())
+}
+
+fn put<T>(slot: &mut T, value: Result<T, String>) -> Result<(), String> {
+    *slot = value?;
+    Ok(())
+}
+
+fn require(ok: bool, expected: impl Into<String>) -> Result<(), String> {
+    if ok {
+        Ok(())
+    } else {
+        Err(expected.into())
+    }
+}
+
+fn positive(x: f64) -> bool {
+    x.is_finite() && x > 0.0
+}
+
+fn anything(_: &Scenario) -> Result<(), String> {
+    Ok(())
+}
+
+/// N fits the ring: at least 2 vehicles, at most one per 5 m.
+fn vehicles_fit(s: &Scenario) -> Result<(), String> {
+    if !positive(s.ring_length) {
+        return Ok(()); // `ring_length` reports itself.
+    }
+    let n = s.vehicle_count();
+    require(n >= 2, "at least 2 vehicles on the ring")?;
+    require(
+        n as f64 * VEHICLE_LENGTH <= s.ring_length,
+        format!(
+            "at most {} vehicles of {VEHICLE_LENGTH} m on a {} m ring",
+            (s.ring_length / VEHICLE_LENGTH).floor(),
+            s.ring_length
+        ),
+    )
+}
+
+/// Every scenario key, in the order of a results file's columns.
+pub static KEYS: [Key; 20] = [
+    Key {
+        name: "name",
+        meaning: "label of the run",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.name, text(v)),
+        show: |s| s.name.clone(),
+        check: anything,
+    },
+    Key {
+        name: "strategy",
+        meaning: "the LV-PV strategy: `CTG-CTG VTG1-VTG1 VTG2-VTG2 BS-BS CTG-CS VTG1-CTG \
+                  VTG1-CS VTG2-CTG VTG2-CS BS-CS`",
+        replay: Replay::Free,
+        read: |s, v| {
+            s.strategy = Strategy::parse(&text(v)?)
+                .ok_or_else(|| format!("one of {}", STRATEGIES.join(", ")))?;
+            Ok(())
+        },
+        show: |s| s.strategy.to_string(),
+        check: anything,
+    },
+    Key {
+        name: "topology.kind",
+        meaning: "what a CAV receives by V2V: `paper`, `pf`, `plf`, `bd`, `bdl` (see Topologies)",
+        replay: Replay::Free,
+        read: |s, v| {
+            s.topology = Topology::parse(&text(v)?).ok_or_else(|| {
+                let names: Vec<_> = Topology::ALL.iter().map(|t| t.name()).collect();
+                format!("one of {}", names.join(", "))
+            })?;
+            Ok(())
+        },
+        show: |s| s.topology.to_string(),
+        check: anything,
+    },
+    Key {
+        name: "penetration",
+        meaning: "CAV share p in [0, 1]",
+        replay: Replay::Fixed,
+        read: |s, v| put(&mut s.penetration, number(v)),
+        show: |s| s.penetration.to_string(),
+        check: |s| require((0.0..=1.0).contains(&s.penetration), "a share in [0, 1]"),
+    },
+    Key {
+        name: "density",
+        meaning: "vehicles per km; N = round(density × ring_length / 1000)",
+        replay: Replay::Fixed,
+        read: |s, v| put(&mut s.density, number(v)),
+        show: |s| s.density.to_string(),
+        check: |s| {
+            require(positive(s.density), "a density > 0 (veh/km)")?;
+            match s.vehicles {
+                None => vehicles_fit(s),
+                Some(_) => Ok(()),
+            }
+        },
+    },
+    Key {
+        name: "vehicles",
+        meaning: "N directly, overriding `density` (the default is N from `density`)",
+        replay: Replay::Fixed,
+        read: |s, v| put(&mut s.vehicles, count(v).map(Some)),
+        show: |s| s.vehicle_count().to_string(),
+        check: |s| match s.vehicles {
+            Some(_) => vehicles_fit(s),
+            None => Ok(()),
+        },
+    },
+    Key {
+        name: "ring_length",
+        meaning: "ring circumference (m)",
+        replay: Replay::Fixed,
+        read: |s, v| put(&mut s.ring_length, number(v)),
+        show: |s| s.ring_length.to_string(),
+        check: |s| require(positive(s.ring_length), "a length > 0 (m)"),
+    },
+    Key {
+        name: "platoon_size",
+        meaning: "platoon size limit S ≥ 1",
+        replay: Replay::Fixed,
+        read: |s, v| put(&mut s.platoon_size, count(v)),
+        show: |s| s.platoon_size.to_string(),
+        check: |s| require(s.platoon_size >= 1, "a size >= 1"),
+    },
+    Key {
+        name: "platoon_intensity",
+        meaning: "O in [0, 1]: 1 = one block of CAVs, < 1 = Markov chain (Eq. 4)",
+        replay: Replay::Fixed,
+        read: |s, v| put(&mut s.platoon_intensity, number(v)),
+        show: |s| s.platoon_intensity.to_string(),
+        check: |s| {
+            require(
+                (0.0..=1.0).contains(&s.platoon_intensity),
+                "an intensity in [0, 1]",
+            )
+        },
+    },
+    Key {
+        name: "duration",
+        meaning: "simulated time (s), a whole number of steps",
+        replay: Replay::Fixed,
+        read: |s, v| put(&mut s.duration, number(v)),
+        show: |s| s.duration.to_string(),
+        check: |s| {
+            require(positive(s.duration), "a duration > 0 (s)")?;
+            if !positive(s.dt) {
+                return Ok(()); // `dt` reports itself.
+            }
+            let steps = (s.duration / s.dt).round();
+            require(
+                (steps * s.dt - s.duration).abs() <= 1e-9 && steps >= 1.0,
+                format!("a whole number of steps of dt = {} s", s.dt),
+            )
+        },
+    },
+    Key {
+        name: "dt",
+        meaning: "step (s)",
+        replay: Replay::Fixed,
+        read: |s, v| put(&mut s.dt, number(v)),
+        show: |s| s.dt.to_string(),
+        check: |s| require(positive(s.dt), "a step > 0 (s)"),
+    },
+    Key {
+        name: "warmup",
+        meaning: "fuel and emissions average over t > warmup (s)",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.warmup, number(v)),
+        show: |s| s.warmup.to_string(),
+        check: |s| {
+            require(
+                s.warmup.is_finite() && s.warmup >= 0.0 && s.warmup < s.duration,
+                format!("a time in [0, duration = {}) (s)", s.duration),
+            )
+        },
+    },
+    Key {
+        name: "seed",
+        meaning: "seed of the Markov composition and of the V2V loss draws",
+        replay: Replay::Fixed,
+        read: |s, v| {
+            s.seed = v
+                .as_integer()
+                .and_then(|i| u64::try_from(i).ok())
+                .ok_or("a whole number >= 0")?;
+            Ok(())
+        },
+        show: |s| s.seed.to_string(),
+        check: anything,
+    },
+    Key {
+        name: "lag",
+        meaning: "CAV actuator lag time constant (s; the paper's engine constant is 0.3); 0 = off",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.lag, number(v)),
+        show: |s| s.lag.to_string(),
+        check: |s| {
+            require(
+                s.lag.is_finite() && s.lag >= 0.0,
+                "a time constant >= 0 (s; 0 = off)",
+            )
+        },
+    },
+    Key {
+        name: "delay_steps",
+        meaning: "age of V2V values in steps: a CAV senses its predecessor's gap and speed \
+                  on board; everything else (the predecessor's acceleration, the leader, the \
+                  gap behind) comes by V2V",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.delay_steps, count(v).map(u64::from)),
+        show: |s| s.delay_steps.to_string(),
+        check: anything,
+    },
+    Key {
+        name: "loss",
+        meaning: "probability in [0, 1) that a V2V message is lost (a pure draw of seed, \
+                  sender, receiver, step); the receiver keeps the last value",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.loss, number(v)),
+        show: |s| s.loss.to_string(),
+        check: |s| require((0.0..1.0).contains(&s.loss), "a probability in [0, 1)"),
+    },
+    Key {
+        name: "perturbation.vehicle",
+        meaning: "the vehicle whose command the perturbation replaces",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.perturbation.vehicle, count(v)),
+        show: |s| s.perturbation.vehicle.to_string(),
+        check: |s| {
+            let n = s.vehicle_count();
+            require(
+                s.perturbation.duration == 0.0 || s.perturbation.vehicle < n,
+                format!("a vehicle id below N = {n}"),
+            )
+        },
+    },
+    Key {
+        name: "perturbation.at",
+        meaning: "when the perturbation starts (s)",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.perturbation.at, number(v)),
+        show: |s| s.perturbation.at.to_string(),
+        check: |s| {
+            let at = s.perturbation.at;
+            require(at.is_finite() && at >= 0.0, "a time >= 0 (s)")
+        },
+    },
+    Key {
+        name: "perturbation.duration",
+        meaning: "how long it lasts (s); 0 = no perturbation",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.perturbation.duration, number(v)),
+        show: |s| s.perturbation.duration.to_string(),
+        check: |s| {
+            let duration = s.perturbation.duration;
+            require(
+                duration.is_finite() && duration >= 0.0,
+                "a duration >= 0 (s; 0 = off)",
+            )
+        },
+    },
+    Key {
+        name: "perturbation.accel",
+        meaning: "the vehicle's command while it lasts (m/s², before clamping)",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.perturbation.accel, number(v)),
+        show: |s| s.perturbation.accel.to_string(),
+        check: |s| require(s.perturbation.accel.is_finite(), "an acceleration (m/s²)"),
+    },
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn every_key_reads_back_what_it_shows() {
+        // Set each key to a value other than its default, then read the
+        // shown text back: the table's read and show agree.
+        let mut changed = Scenario::default();
+        for set in [
+            "name=t",
+            "strategy=BS-CS",
+            "topology.kind=bdl",
+            "penetration=0.4",
+            "density=30",
+            "vehicles=12",
+            "ring_length=900",
+            "platoon_size=3",
+            "platoon_intensity=0.5",
+            "duration=60",
+            "dt=0.2",
+            "warmup=10",
+            "seed=9",
+            "lag=0.3",
+            "delay_steps=4",
+            "loss=0.1",
+            "perturbation.vehicle=2",
+            "perturbation.at=5",
+            "perturbation.duration=1",
+            "perturbation.accel=-3",
+        ] {
+            changed.assign(set).unwrap();
+        }
+        changed.validate().unwrap();
+        let defaults = Scenario::default();
+        for key in &KEYS {
+            let shown = (key.show)(&changed);
+            assert_ne!(shown, (key.show)(&defaults), "{}", key.name);
+            let mut copy = Scenario::default();
+            copy.set(key.name, &shown).unwrap();
+            assert_eq!((key.show)(&copy), shown, "{}", key.name);
+        }
+    }
+
+    #[test]
+    fn tables_and_names_come_from_the_keys() {
+        assert_eq!(tables(), vec!["scenario", "topology", "perturbation"]);
+        assert_eq!(
+            names(|key| key.replay == Replay::Free),
+            "name, strategy, topology.kind, warmup, lag, delay_steps, loss, \
+             perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel"
+        );
+        assert_eq!(find("topology.kind").map(Key::table), Some("topology"));
+        assert!(find("kind").is_none());
+    }
+}

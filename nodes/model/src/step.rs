@@ -1,0 +1,114 @@
+//! One vehicle's step, the same in every mode: the inline engine calls
+//! [`StepRule::step`] for each vehicle in a loop, a vehicle node calls it
+//! once it holds the states it reads.
+
+use crate::laws::{CarFollowing, Law};
+use crate::ring::Ring;
+use crate::roster::{Inputs, Vehicle};
+use crate::scenario::{Perturbation, Scenario};
+use crate::update::{advance, Lag};
+use crate::v2v::{Link, Received};
+use crate::Kinematics;
+
+/// How commands become motion in a run: the update scheme of model
+/// section 3 with the section-10 extensions that act on it (a perturbation
+/// that overrides one vehicle's command, the CAVs' actuator lag, the V2V
+/// link's delay and loss).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRule {
+    pub dt: f64,
+    lag: Option<Lag>,
+    perturbation: Option<Perturbation>,
+    /// The V2V link (model section 10).
+    pub link: Link,
+}
+
+impl StepRule {
+    pub fn new(scenario: &Scenario) -> StepRule {
+        StepRule {
+            dt: scenario.dt,
+            lag: (scenario.lag > 0.0).then(|| Lag::new(scenario.lag, scenario.dt)),
+            perturbation: (scenario.perturbation.duration > 0.0).then_some(scenario.perturbation),
+            link: Link::new(scenario),
+        }
+    }
+
+    /// What `vehicle` holds of its V2V sources at step 0 (`initial` are the
+    /// step-0 states of all vehicles); nothing when the link is ideal, since
+    /// V2V values are then the current states.
+    pub fn received(&self, vehicle: &Vehicle, initial: &[Kinematics]) -> Received {
+        let sources = match self.link.is_ideal() {
+            true => Vec::new(),
+            false => vehicle.inputs.v2v_sources(vehicle.id),
+        };
+        Received::new(sources, |j| initial[j as usize])
+    }
+
+    /// One vehicle's step from step k to k + 1. `sensed(j)` is vehicle j's
+    /// state at step k (the vehicle's own and what its sensors see);
+    /// `sent(j, m)` is j's state at an earlier step m, which a delayed or
+    /// lossy link delivers into `received`.
+    #[inline]
+    pub fn step(
+        &self,
+        vehicle: &Driver,
+        ring: &Ring,
+        step: u64,
+        received: &mut Received,
+        sensed: impl Fn(u32) -> Kinematics,
+        sent: impl Fn(u32, u64) -> Kinematics,
+    ) -> Kinematics {
+        if self.link.is_ideal() {
+            return self.next_state(vehicle, ring, step, &sensed, &sensed);
+        }
+        received.update(&self.link, vehicle.id, step, sent);
+        let received = &*received;
+        self.next_state(vehicle, ring, step, sensed, |j| received.get(j))
+    }
+
+    /// The command from the step-k states (`state(id)`) and what arrived by
+    /// V2V (`v2v(id)`), then the update.
+    #[inline]
+    fn next_state(
+        &self,
+        vehicle: &Driver,
+        ring: &Ring,
+        step: u64,
+        state: impl Fn(u32) -> Kinematics,
+        v2v: impl Fn(u32) -> Kinematics,
+    ) -> Kinematics {
+        let id = vehicle.id;
+        let t = step as f64 * self.dt;
+        let command = match self.perturbation {
+            Some(p) if p.vehicle == id && p.at <= t && t < p.at + p.duration => p.accel,
+            _ => vehicle
+                .law
+                .acceleration(&vehicle.inputs.situation(id, ring, &state, v2v)),
+        };
+        match self.lag {
+            Some(lag) if vehicle.lagged => lag.advance(state(id), command, self.dt),
+            _ => advance(state(id), command, self.dt),
+        }
+    }
+}
+
+/// One vehicle as a step sees it: its law and what it reads.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Driver {
+    pub id: u32,
+    pub law: Law,
+    pub inputs: Inputs,
+    /// Whether the actuator lag applies (CAVs).
+    pub lagged: bool,
+}
+
+impl Driver {
+    pub fn new(vehicle: &Vehicle) -> Driver {
+        Driver {
+            id: vehicle.id,
+            law: Law::new(vehicle.law, vehicle.role),
+            inputs: vehicle.inputs,
+            lagged: vehicle.role.is_cav(),
+        }
+    }
+}
