@@ -9,6 +9,8 @@
 //!
 //! The clock and the recorder always live in the launcher's process.
 
+#![warn(missing_docs)]
+
 use std::future::Future;
 use std::path::{Path, PathBuf};
 use std::process::Stdio;
@@ -34,8 +36,11 @@ pub mod replay;
 /// Where the vehicle nodes run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Hosting {
+    /// Every vehicle a task on the launcher's session.
     Tasks,
+    /// The vehicles spread over K worker processes.
     Workers(u32),
+    /// Every vehicle its own process.
     Processes,
 }
 
@@ -57,11 +62,13 @@ impl std::str::FromStr for Hosting {
 /// Everything a launch needs besides the run itself.
 #[derive(Debug, Clone)]
 pub struct LaunchOptions {
+    /// Where the vehicle nodes run.
     pub hosting: Hosting,
     /// The recording to write, if any.
     pub record: Option<PathBuf>,
     /// The launcher session's Zenoh options (`--listen`, `--connect`, `--zenoh-config`).
     pub bus: BusOptions,
+    /// How patient the clock is.
     pub clock: ClockOptions,
     /// The `platoon` executable, for worker and vehicle processes.
     pub executable: PathBuf,
@@ -70,10 +77,13 @@ pub struct LaunchOptions {
 /// A finished run.
 #[derive(Debug, Clone)]
 pub struct Outcome {
+    /// The run's summary, as the clock folded it.
     pub summary: Summary,
     /// Wall time of the lockstep.
     pub elapsed: Duration,
+    /// What the recorder wrote, when there was one.
     pub recording: Option<RecorderReport>,
+    /// Malformed payloads the clock ignored.
     pub malformed: u64,
 }
 

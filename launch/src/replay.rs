@@ -32,20 +32,24 @@ pub struct ReplayOptions {
     pub start: f64,
     /// Only topics intersecting this key expression.
     pub topics: Option<String>,
-    /// Play again and again until cancelled.
+    /// Play again and again until cancelled (at any rate).
     pub looped: bool,
     /// Publish under this run id instead of the recorded one.
     pub run: Option<String>,
     /// Wait up to this long for a subscriber before playing.
     pub wait: Duration,
+    /// The playback session's Zenoh options.
     pub bus: BusOptions,
 }
 
 /// What a playback published.
 #[derive(Debug, Clone)]
 pub struct ReplayReport {
+    /// Messages published.
     pub messages: u64,
+    /// Times the recording was played.
     pub passes: u64,
+    /// The run id the messages went out under.
     pub run: String,
 }
 
@@ -94,12 +98,21 @@ pub async fn replay(
     tokio::pin!(cancel);
     let mut messages = 0u64;
     let mut passes = 0u64;
-    loop {
+    // Cancel is heard between any two messages, whatever the rate; the
+    // session closes either way.
+    'passes: loop {
         passes += 1;
         let mut source = read_messages(path.to_path_buf());
         let mut clock: Option<(Instant, u64)> = None;
-        while let Some(message) = source.recv().await {
-            let message = message?;
+        loop {
+            let message = tokio::select! {
+                biased;
+                _ = &mut cancel => break 'passes,
+                message = source.recv() => match message {
+                    Some(message) => message?,
+                    None => break,
+                },
+            };
             if message.log_time < start_ns {
                 continue;
             }
@@ -126,7 +139,7 @@ pub async fn replay(
                         (message.log_time - first) as f64 / 1e9 / options.rate,
                     );
                 tokio::select! {
-                    _ = &mut cancel => return Ok(ReplayReport { messages, passes, run }),
+                    _ = &mut cancel => break 'passes,
                     _ = tokio::time::sleep_until(due.into()) => {}
                 }
             }
@@ -164,9 +177,11 @@ async fn wait_for_subscriber(
 pub struct LiveOutcome {
     /// The live vehicles' figures (collisions included).
     pub live: Figures,
+    /// The vehicles that ran live.
     pub live_ids: Vec<u32>,
     /// The run's summary over every vehicle.
     pub summary: platoon_model::engine::Summary,
+    /// What the recorder wrote, when asked to record.
     pub recording: Option<recorder::RecorderReport>,
 }
 

@@ -7,7 +7,7 @@ use bincode::config::{self, Configuration, Fixint, Limit, LittleEndian};
 use serde::{de::DeserializeOwned, Serialize};
 
 /// Largest message the codec decodes (a roster of many thousand vehicles fits).
-pub const MAX_MESSAGE_BYTES: usize = 16 << 20;
+pub(crate) const MAX_MESSAGE_BYTES: usize = 16 << 20;
 
 type Config = Configuration<LittleEndian, Fixint, Limit<MAX_MESSAGE_BYTES>>;
 
@@ -20,9 +20,14 @@ const CONFIG: Config = config::standard()
 #[derive(Debug, thiserror::Error)]
 pub enum DecodeError {
     #[error("malformed payload: {0}")]
+    /// Not a message of the expected type.
     Malformed(#[from] bincode::error::DecodeError),
     #[error("malformed payload: {extra} trailing bytes after the message")]
-    Trailing { extra: usize },
+    /// A valid message followed by `extra` more bytes.
+    Trailing {
+        /// Bytes after the message.
+        extra: usize,
+    },
 }
 
 /// Encodes a message.

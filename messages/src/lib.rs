@@ -13,6 +13,8 @@
 //! assert_eq!(codec::decode::<VehicleState>(&bytes).unwrap(), state);
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod codec;
 pub mod topics;
 
@@ -26,7 +28,9 @@ use serde::{Deserialize, Serialize};
 /// f64 v, f64 a`, little-endian, 44 bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct VehicleState {
+    /// The vehicle's id (its place in the roster).
     pub id: u32,
+    /// The step k this state belongs to.
     pub step: u64,
     /// Simulation time of the step, `step * dt`.
     pub t: f64,
@@ -49,7 +53,9 @@ impl VehicleState {
 /// Layout: `u64 step, f64 t`, 16 bytes.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Tick {
+    /// The step k the vehicles compute from.
     pub step: u64,
+    /// Its time `k dt` (s).
     pub t: f64,
 }
 
@@ -60,11 +66,19 @@ pub struct Tick {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Control {
     /// Every node is present and every link is live; the lockstep begins.
-    Start { steps: u64 },
+    /// The lockstep begins; `steps` ticks will follow.
+    Start {
+        /// K, the ticks to come.
+        steps: u64,
+    },
     /// The run is over (normally after the last step); nodes exit.
     Stop,
     /// The run failed; nodes exit. The text says why.
-    Error { message: String },
+    /// The run failed; `message` says why.
+    Error {
+        /// Why the run failed.
+        message: String,
+    },
     /// The handshake: every vehicle answers with its step-0 state and, once it
     /// holds the step-0 states it reads, a [`Ready`]. Repeated until all are.
     Hello,

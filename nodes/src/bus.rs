@@ -84,9 +84,10 @@ pub struct BusOptions {
 }
 
 impl BusOptions {
-    /// The Zenoh configuration: multicast scouting off and nothing listening
-    /// unless asked (a default peer would listen on every interface).
-    pub fn config(&self) -> anyhow::Result<Config> {
+    /// The Zenoh configuration: the file's, or else one with multicast
+    /// scouting off and nothing listening unless asked (a default peer would
+    /// listen on every interface); the options' mode and endpoints on top.
+    pub(crate) fn config(&self) -> anyhow::Result<Config> {
         let mut config = match &self.config_file {
             Some(path) => Config::from_file(path)
                 .map_err(zerr)
@@ -192,7 +193,7 @@ pub async fn forward<E: Send + 'static>(
 
 /// Watches liveliness tokens under `key` and calls `departed` with the key
 /// of each token that disappears (a node that left or died).
-pub async fn on_departure(
+pub(crate) async fn on_departure(
     session: &Session,
     key: String,
     departed: impl Fn(&str) + Send + Sync + 'static,

@@ -46,6 +46,7 @@ impl Default for ClockOptions {
 /// A finished run as the clock saw it.
 #[derive(Debug, Clone)]
 pub struct ClockReport {
+    /// The run's summary, the same as the inline engine's.
     pub summary: Summary,
     /// Wall time of the lockstep (after the handshake).
     pub elapsed: Duration,
@@ -63,7 +64,8 @@ enum Event {
 }
 
 /// Runs the clock of `spec` on `session`. `progress` is told every finished
-/// step; `cancel` (Ctrl-C) aborts the run. On failure every node is told
+/// step; `cancel` (Ctrl-C) aborts the run. A failure once the clock is on
+/// the bus (in the handshake or a step) is told to every node
 /// (`Control::Error`) before the error returns.
 pub async fn run(
     session: &Session,

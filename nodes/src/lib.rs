@@ -23,9 +23,11 @@
 //! Nodes announce themselves with liveliness tokens; the clock treats a
 //! token that disappears mid-run as a node that died.
 
+#![warn(missing_docs)]
+
 pub mod bus;
 pub mod clock;
-pub mod neighbours;
+mod neighbours;
 pub mod playback;
 pub mod recorder;
 pub mod spec;
@@ -33,9 +35,9 @@ pub mod vehicle;
 pub mod worker;
 
 /// Node names as they appear in liveliness tokens and `Ready` messages.
-pub fn vehicle_node(id: u32) -> String {
+pub(crate) fn vehicle_node(id: u32) -> String {
     format!("vehicle/{id}")
 }
 
 /// The recorder's node name.
-pub const RECORDER_NODE: &str = "recorder";
+pub(crate) const RECORDER_NODE: &str = "recorder";

@@ -54,15 +54,6 @@ impl Neighbours {
     pub fn complete(&self, step: u64) -> bool {
         self.ids.iter().all(|&id| self.get(id, step).is_some())
     }
-
-    /// The neighbours whose step-`step` state is missing.
-    pub fn missing(&self, step: u64) -> Vec<u32> {
-        self.ids
-            .iter()
-            .copied()
-            .filter(|&id| self.get(id, step).is_none())
-            .collect()
-    }
 }
 
 #[cfg(test)]
@@ -76,7 +67,7 @@ mod tests {
         assert!(n.insert(3, 0, s(1.0)));
         assert!(!n.insert(5, 0, s(1.0)));
         assert!(!n.complete(0));
-        assert_eq!(n.missing(0), vec![7]);
+        assert_eq!(n.get(7, 0), None);
         n.insert(7, 0, s(2.0));
         assert!(n.complete(0));
         // Vehicle 3 runs one step ahead: both steps are held.

@@ -32,9 +32,13 @@ use crate::RECORDER_NODE;
 /// What the recorder wrote.
 #[derive(Debug, Clone)]
 pub struct RecorderReport {
+    /// The recording.
     pub path: PathBuf,
+    /// Messages written.
     pub messages: u64,
+    /// Malformed payloads ignored.
     pub malformed: u64,
+    /// How the run ended.
     pub ended: Ended,
 }
 

@@ -18,6 +18,7 @@ use crate::{RecordingError, RecordingReader};
 #[derive(Debug, Clone, Serialize)]
 pub struct Analysis {
     #[serde(flatten)]
+    /// The run's summary from the recording.
     pub summary: Summary,
     /// Figures per role (roles without vehicles are left out).
     pub per_role: BTreeMap<Role, Figures>,
@@ -30,6 +31,7 @@ pub struct Analysis {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub warning: Option<String>,
     #[serde(skip)]
+    /// The run the recording holds.
     pub spec: RunSpec,
 }
 

@@ -81,8 +81,12 @@ fn to_json(kind: Kind, data: &[u8]) -> Option<serde_json::Value> {
     })
 }
 
-/// The recording with every message as JSON (`jsonschema` schemas), the
-/// same channels, log times and metadata: Foxglove plots it without plug-ins.
+/// The recording's messages as JSON (`jsonschema` schemas) with their
+/// topics and log times, and the `platoon` metadata (without a format
+/// version: it is not a recording this crate reads back): Foxglove plots it
+/// without plug-ins. Payloads that do not decode are left out, a truncated
+/// recording is exported up to the cut, and a channel appears once it has a
+/// message.
 pub fn json_mcap(recording: &Path, out: &Path) -> Result<u64, RecordingError> {
     let mut reader = RecordingReader::open(recording)?;
     let spec = reader.spec().clone();

@@ -12,8 +12,11 @@ use crate::{RecordingError, RecordingReader};
 /// Which figure of a recording.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum FigureKind {
+    /// Every vehicle's position on the ring over time, coloured by speed.
     SpaceTime,
+    /// Every vehicle's speed over time.
     Speed,
+    /// Every vehicle's gap over time.
     Gap,
 }
 
@@ -35,13 +38,15 @@ impl std::str::FromStr for FigureKind {
 #[derive(Debug, thiserror::Error)]
 pub enum FigureError {
     #[error(transparent)]
+    /// Reading the recording failed.
     Recording(#[from] RecordingError),
     #[error(transparent)]
+    /// Drawing failed.
     Plot(#[from] PlotError),
 }
 
 /// The colour of a role in every figure.
-pub fn role_color(role: Role) -> plotters::style::RGBColor {
+pub(crate) fn role_color(role: Role) -> plotters::style::RGBColor {
     match role {
         Role::HV => plot::GREY,
         Role::LV1 => PALETTE[3],

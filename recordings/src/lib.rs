@@ -12,6 +12,8 @@
 //!   with schemas `platoon.VehicleState`, `platoon.Tick`, `platoon.Control`;
 //! - zstd-compressed chunks.
 
+#![warn(missing_docs)]
+
 pub mod analysis;
 pub mod export;
 pub mod figures;
@@ -26,43 +28,53 @@ pub use writer::RecordingWriter;
 /// The recording format this crate writes and reads.
 pub const FORMAT_VERSION: u32 = 1;
 
-/// A recording that cannot be read, and why.
+/// A recording that cannot be read or written, and why. Every variant names
+/// the file (`path`, as the user gave it). The causes are `reason`, not
+/// `source`, so a message shows them once.
+#[allow(missing_docs)] // the fields: `path` the file, the others as the message shows them
 #[derive(Debug, thiserror::Error)]
 pub enum RecordingError {
+    /// The file does not start with the MCAP magic.
     #[error("{path}: not an MCAP file")]
     NotMcap { path: String },
+    /// The file ends inside a record, after `messages` complete messages.
     #[error("{path}: truncated after {messages} messages ({detail})")]
     Truncated {
         path: String,
         messages: u64,
         detail: String,
     },
+    /// No `platoon` metadata record: not one of this program's recordings.
     #[error("{path}: no `platoon` metadata (scenario and roster): not a platoon recording")]
     MissingScenario { path: String },
+    /// Written by a newer version of this program.
     #[error(
         "{path}: recording format version {found} is newer than this program's {FORMAT_VERSION}"
     )]
     NewerFormat { path: String, found: String },
+    /// A channel whose schema this program does not know.
     #[error("{path}: unknown message schema `{schema}` on channel {topic}")]
     UnknownSchema {
         path: String,
         topic: String,
         schema: String,
     },
+    /// The `platoon` metadata does not parse.
     #[error("{path}: malformed `platoon` metadata: {detail}")]
     BadMetadata { path: String, detail: String },
     /// The output file cannot be created: bad input (a path the user gave).
-    /// (The causes are `reason`, not `source`: shown once, in the message.)
     #[error("cannot create {path}: {reason}")]
     Create {
         path: String,
         reason: std::io::Error,
     },
+    /// Reading or writing the file failed.
     #[error("{path}: {reason}")]
     Io {
         path: String,
         reason: std::io::Error,
     },
+    /// The MCAP layer failed.
     #[error("{path}: {reason}")]
     Mcap {
         path: String,
@@ -73,30 +85,20 @@ pub enum RecordingError {
 /// Message kinds by schema name.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Kind {
+    /// `platoon.VehicleState`.
     State,
+    /// `platoon.Tick`.
     Tick,
+    /// `platoon.Control`.
     Control,
 }
 
 impl Kind {
-    pub fn schema_name(self) -> &'static str {
+    pub(crate) fn schema_name(self) -> &'static str {
         match self {
             Kind::State => "platoon.VehicleState",
             Kind::Tick => "platoon.Tick",
             Kind::Control => "platoon.Control",
-        }
-    }
-
-    /// The kind of a topic of the run, by its last chunk.
-    pub fn of_topic(topic: &str) -> Option<Kind> {
-        if topic.ends_with("/state") {
-            Some(Kind::State)
-        } else if topic.ends_with("/clock") {
-            Some(Kind::Tick)
-        } else if topic.ends_with("/control") {
-            Some(Kind::Control)
-        } else {
-            None
         }
     }
 

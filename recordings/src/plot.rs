@@ -15,7 +15,9 @@ use plotters::prelude::*;
 #[derive(Debug, thiserror::Error)]
 #[error("cannot draw {path}: {detail}")]
 pub struct PlotError {
+    /// The figure's file.
     pub path: String,
+    /// What went wrong.
     pub detail: String,
 }
 
@@ -24,16 +26,22 @@ pub struct PlotError {
 pub struct Series {
     /// Legend entry; None leaves the line out of the legend.
     pub label: Option<String>,
+    /// Line colour.
     pub color: RGBColor,
+    /// `(x, y)` points in x order.
     pub points: Vec<(f64, f64)>,
 }
 
 /// One panel of lines.
 #[derive(Debug, Clone)]
 pub struct Chart {
+    /// Panel title.
     pub title: String,
+    /// x axis label.
     pub x_label: String,
+    /// y axis label.
     pub y_label: String,
+    /// The lines.
     pub series: Vec<Series>,
     /// Put the legend top left (where rising curves leave room) instead of top right.
     pub legend_left: bool,
@@ -199,7 +207,7 @@ pub fn lines(path: &Path, charts: &[Chart], columns: usize) -> Result<(), PlotEr
 
 /// The time-space diagram of a ring: each sample `(t, position on the ring,
 /// speed)` a dot coloured by speed from red (standing) to green (`v_max`).
-pub fn space_time(
+pub(crate) fn space_time(
     path: &Path,
     title: &str,
     samples: &[(f64, f64, f64)],
@@ -284,7 +292,7 @@ pub fn space_time(
 }
 
 /// Red (0) through yellow to green (`v_max`).
-pub fn speed_color(v: f64, v_max: f64) -> RGBColor {
+pub(crate) fn speed_color(v: f64, v_max: f64) -> RGBColor {
     let f = (v / v_max).clamp(0.0, 1.0);
     let (r, g) = if f < 0.5 {
         (1.0, 2.0 * f)

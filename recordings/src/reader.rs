@@ -15,10 +15,13 @@ use crate::{Kind, RecordingError, FORMAT_VERSION};
 /// One recorded message.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordedMessage {
+    /// The channel's topic.
     pub topic: String,
+    /// The message's kind, from the channel's schema.
     pub kind: Kind,
     /// Simulated time (ns).
     pub log_time: u64,
+    /// The payload as it crossed the bus.
     pub data: Vec<u8>,
 }
 
@@ -102,11 +105,6 @@ impl RecordingReader {
     /// The run the recording holds.
     pub fn spec(&self) -> &RunSpec {
         self.state.spec.as_ref().expect("checked on open")
-    }
-
-    /// Messages read so far.
-    pub fn messages(&self) -> u64 {
-        self.state.messages
     }
 
     /// Reads one record: Some(message) for a message, None for anything else.

@@ -34,6 +34,7 @@ pub struct Steps {
 }
 
 impl Steps {
+    /// The steps of `reader`'s recording.
     pub fn new(reader: RecordingReader) -> Steps {
         let n = reader.spec().roster.ring.vehicles as usize;
         Steps {
@@ -44,10 +45,6 @@ impl Steps {
             truncated: None,
             done: false,
         }
-    }
-
-    pub fn reader(&self) -> &RecordingReader {
-        &self.reader
     }
 
     /// The next complete step, None at the end (see [`Steps::read`]).
@@ -96,7 +93,7 @@ impl Steps {
     }
 
     /// How far the pass got.
-    pub fn read(&self) -> StepsRead {
+    pub(crate) fn read(&self) -> StepsRead {
         StepsRead {
             complete: self.next,
             truncated: self.truncated.clone(),
@@ -117,7 +114,7 @@ impl Iterator for Steps {
 
 /// Calls `each(k, states)` for every complete step k = 0, 1, ... in order;
 /// the first error, of the recording or of `each`, ends the pass.
-pub fn for_each_step<E: From<RecordingError>>(
+pub(crate) fn for_each_step<E: From<RecordingError>>(
     reader: RecordingReader,
     mut each: impl FnMut(u64, &[Kinematics]) -> Result<(), E>,
 ) -> Result<StepsRead, E> {

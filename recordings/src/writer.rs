@@ -182,11 +182,6 @@ impl<W: Write + Seek> RecordingWriter<W> {
             .map_err(|reason| self.error(reason))
     }
 
-    /// Makes everything written so far durable (closes the current chunk).
-    pub fn flush(&mut self) -> Result<(), RecordingError> {
-        self.writer.flush().map_err(|reason| self.error(reason))
-    }
-
     /// Writes the summary and closes the stream.
     pub fn finish(mut self) -> Result<(), RecordingError> {
         match self.writer.finish() {

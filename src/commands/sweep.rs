@@ -31,7 +31,8 @@ pub struct Args {
     /// Output folder: results.csv and figures/.
     #[arg(long, required = true)]
     out: Option<PathBuf>,
-    /// Override a key in every row: `--set duration=600`.
+    /// Change a fixed value of every row: `--set duration=600` (an axis of
+    /// the same key still varies).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
     /// Run only shard I of N (every N-th row), e.g. 1/2.

@@ -8,7 +8,9 @@ use crate::random::SplitMix64;
 /// Human-driven or connected automated.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum VehicleType {
+    /// Human-driven.
     Hv,
+    /// Connected and automated.
     Cav,
 }
 
@@ -26,8 +28,10 @@ pub enum Role {
 }
 
 impl Role {
+    /// Every role, in the order of the summaries.
     pub const ALL: [Role; 4] = [Role::HV, Role::LV1, Role::LV2, Role::PV];
 
+    /// The role's name: `HV`, `LV1`, `LV2` or `PV`.
     pub fn name(self) -> &'static str {
         match self {
             Role::HV => "HV",
@@ -37,10 +41,12 @@ impl Role {
         }
     }
 
+    /// Whether the vehicle is a CAV (any role but HV).
     pub fn is_cav(self) -> bool {
         self != Role::HV
     }
 
+    /// Whether the vehicle leads a platoon (LV1 or LV2).
     pub fn is_leader(self) -> bool {
         matches!(self, Role::LV1 | Role::LV2)
     }
@@ -121,6 +127,7 @@ pub fn markov_types(n: u32, penetration: f64, intensity: f64, seed: u64) -> Vec<
 /// A vehicle's place in the traffic: its role and, for a CAV, its platoon.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Placement {
+    /// Its role.
     pub role: Role,
     /// The platoon's leader (the vehicle itself for a leader).
     pub leader: Option<u32>,
@@ -192,8 +199,11 @@ fn close_platoon(placements: &mut [Placement], members: &[usize]) {
 /// Shares of LV1, LV2 and PV among all vehicles.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize)]
 pub struct Shares {
+    /// Share of LV1 among all vehicles.
     pub lv1: f64,
+    /// Share of LV2 among all vehicles.
     pub lv2: f64,
+    /// Share of PV among all vehicles.
     pub pv: f64,
 }
 

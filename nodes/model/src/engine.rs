@@ -5,7 +5,6 @@ use std::convert::Infallible;
 
 use serde::{Deserialize, Serialize};
 
-use crate::laws::Law;
 use crate::metrics::{Figures, Metrics, Totals};
 use crate::ring::Ring;
 use crate::roster::{RoleCounts, Roster};
@@ -13,15 +12,6 @@ use crate::scenario::Scenario;
 use crate::step::{Driver, StepRule};
 use crate::v2v::Received;
 use crate::Kinematics;
-
-/// The laws of a roster, one per vehicle.
-pub fn laws(roster: &Roster) -> Vec<Law> {
-    roster
-        .vehicles
-        .iter()
-        .map(|v| Law::new(v.law, v.role))
-        .collect()
-}
 
 /// A run in progress: the states of the current step.
 #[derive(Debug, Clone)]
@@ -108,16 +98,26 @@ impl Engine {
 /// What a run reports (the summary contract of the README).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
+    /// The scenario's `name`.
     pub name: String,
+    /// The strategy, e.g. `VTG1-CS`.
     pub strategy: String,
+    /// The topology kind, e.g. `paper`.
     pub topology: String,
+    /// The CAV share p.
     pub penetration: f64,
+    /// N.
     pub vehicles: u32,
+    /// CAVs among them.
     pub cavs: u32,
+    /// Vehicles per role.
     pub roles: RoleCounts,
+    /// K, the steps simulated.
     pub steps: u64,
+    /// Simulated time (s).
     pub duration: f64,
     #[serde(flatten)]
+    /// Speed, fuel, emissions and safety figures.
     pub figures: Figures,
 }
 

@@ -29,6 +29,7 @@ pub struct Key {
     pub name: &'static str,
     /// What it means, with its unit and range (the README's words).
     pub meaning: &'static str,
+    /// Whether a selective replay may change it.
     pub replay: Replay,
     /// Reads a value; `Err` says what the key accepts.
     read: fn(&mut Scenario, &toml::Value) -> Result<(), String>,
@@ -64,12 +65,12 @@ impl std::fmt::Debug for Key {
 }
 
 /// The key named `name`, if any.
-pub fn find(name: &str) -> Option<&'static Key> {
+pub(crate) fn find(name: &str) -> Option<&'static Key> {
     KEYS.iter().find(|key| key.name == name)
 }
 
 /// The tables of a launch file: `scenario` and those of the dotted keys.
-pub fn tables() -> Vec<&'static str> {
+pub(crate) fn tables() -> Vec<&'static str> {
     let mut tables: Vec<&'static str> = Vec::new();
     for key in &KEYS {
         if !tables.contains(&key.table()) {

@@ -18,12 +18,14 @@
 //! assert_eq!(summary.figures.collisions, 0);
 //! ```
 
+#![warn(missing_docs)]
+
 pub mod composition;
 pub mod engine;
 pub mod keys;
 pub mod laws;
 pub mod metrics;
-pub mod random;
+pub(crate) mod random;
 pub mod ring;
 pub mod roster;
 pub mod run;

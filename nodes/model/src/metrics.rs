@@ -29,9 +29,13 @@ pub fn nfr(vsp: f64) -> f64 {
 /// The pollutants of the Int Panis model.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Pollutant {
+    /// Carbon dioxide.
     Co2,
+    /// Nitrogen oxides.
     Nox,
+    /// Volatile organic compounds.
     Voc,
+    /// Particulate matter.
     Pm,
 }
 
@@ -63,11 +67,17 @@ pub fn emission(pollutant: Pollutant, v: f64, a: f64) -> f64 {
 pub struct Totals {
     /// Samples in the averaging window.
     pub samples: u64,
+    /// Sum of speeds (m/s).
     pub speed: f64,
+    /// Sum of fuel rates NFR (g/s).
     pub fuel: f64,
+    /// Sum of CO2 rates (g/s).
     pub co2: f64,
+    /// Sum of NOx rates (g/s).
     pub nox: f64,
+    /// Sum of VOC rates (g/s).
     pub voc: f64,
+    /// Sum of PM rates (g/s).
     pub pm: f64,
     /// Smallest gap over all states.
     pub min_gap: f64,
@@ -98,7 +108,7 @@ impl Default for Totals {
 impl Totals {
     /// A gap of this vehicle at some step (every step, in order).
     #[inline]
-    pub fn observe_gap(&mut self, gap: f64) {
+    pub(crate) fn observe_gap(&mut self, gap: f64) {
         self.min_gap = self.min_gap.min(gap);
         let colliding = gap < 0.0;
         if colliding && !self.colliding {
@@ -109,7 +119,7 @@ impl Totals {
 
     /// A speed and acceleration sample in the averaging window.
     #[inline]
-    pub fn sample(&mut self, v: f64, a: f64) {
+    pub(crate) fn sample(&mut self, v: f64, a: f64) {
         self.samples += 1;
         self.speed += v;
         self.fuel += nfr(vsp(v, a));
@@ -166,11 +176,17 @@ impl Totals {
 pub struct Figures {
     /// Mean speed over the averaging window (m/s).
     pub mean_speed: f64,
+    /// Fuel (g/km, Eq. 33).
     pub fuel_g_per_km: Option<f64>,
+    /// CO2 (g/km).
     pub co2_g_per_km: Option<f64>,
+    /// NOx (g/km).
     pub nox_g_per_km: Option<f64>,
+    /// VOC (g/km).
     pub voc_g_per_km: Option<f64>,
+    /// PM (g/km).
     pub pm_g_per_km: Option<f64>,
+    /// Times a gap went from >= 0 to < 0.
     pub collisions: u64,
     /// Smallest bumper-to-bumper gap over the whole run (m).
     pub min_gap: f64,
@@ -185,6 +201,7 @@ pub struct Metrics {
 }
 
 impl Metrics {
+    /// Sums for every vehicle of `ring`, sampling states with t > `warmup`.
     pub fn new(ring: Ring, warmup: f64) -> Metrics {
         Metrics {
             ring,

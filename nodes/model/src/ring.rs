@@ -52,7 +52,7 @@ impl Ring {
         self.distance_ahead(ahead, x_ahead, behind, x_behind) - VEHICLE_LENGTH
     }
 
-    /// The gap `D_i` of every vehicle, from the states of one step.
+    /// The gap `D_i` of vehicle `i`, from the states of one step.
     pub fn gap_of(&self, i: u32, states: &[Kinematics]) -> f64 {
         let p = self.predecessor(i);
         self.gap(p, states[p as usize].x, i, states[i as usize].x)

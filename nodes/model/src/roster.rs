@@ -15,7 +15,9 @@ use crate::Kinematics;
 /// The gap behind a vehicle is the gap of `back` behind `front`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub struct GapBehind {
+    /// The vehicle in front of the gap.
     pub front: u32,
+    /// The vehicle behind it.
     pub back: u32,
 }
 
@@ -33,7 +35,7 @@ pub struct Inputs {
 impl Inputs {
     /// The ids of the other vehicles whose states these inputs need, sorted,
     /// without duplicates: what a vehicle node subscribes to.
-    pub fn reads(&self, own: u32) -> Vec<u32> {
+    pub(crate) fn reads(&self, own: u32) -> Vec<u32> {
         let mut ids = vec![self.predecessor];
         ids.extend(self.leader);
         if let Some(behind) = self.gap_behind {
@@ -48,7 +50,7 @@ impl Inputs {
     /// The vehicles whose states reach `own` by V2V (docs/model.md section 10): the
     /// predecessor (for its acceleration), the leader, the vehicles of the
     /// gap behind. Sorted, without `own`.
-    pub fn v2v_sources(&self, own: u32) -> Vec<u32> {
+    pub(crate) fn v2v_sources(&self, own: u32) -> Vec<u32> {
         self.reads(own)
     }
 
@@ -58,7 +60,7 @@ impl Inputs {
     /// leader, the gap behind). Inline and distributed modes both call this,
     /// so they compute identical commands.
     #[inline]
-    pub fn situation(
+    pub(crate) fn situation(
         &self,
         own: u32,
         ring: &Ring,
@@ -95,13 +97,18 @@ impl Inputs {
 /// One vehicle of the roster.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Vehicle {
+    /// Its id, its place in driving order.
     pub id: u32,
+    /// HV, LV1, LV2 or PV.
     pub role: Role,
+    /// The law it drives by.
     pub law: LawKind,
-    /// Index of its platoon (platoons numbered by their leader's id), for CAVs.
+    /// Index of its platoon, for CAVs: platoons are numbered 0, 1, ... in
+    /// the order of their leaders' ids.
     pub platoon: Option<u32>,
     /// Its platoon leader (itself for a leader), for CAVs.
     pub leader: Option<u32>,
+    /// What its law reads (its topology).
     pub inputs: Inputs,
     /// Other vehicles it reads: [`Inputs::reads`].
     pub reads: Vec<u32>,
@@ -111,27 +118,22 @@ pub struct Vehicle {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
 pub struct RoleCounts {
     #[serde(rename = "HV")]
+    /// Human-driven vehicles.
     pub hv: u32,
     #[serde(rename = "LV1")]
+    /// Leaders behind an HV.
     pub lv1: u32,
     #[serde(rename = "LV2")]
+    /// Leaders behind a CAV.
     pub lv2: u32,
     #[serde(rename = "PV")]
+    /// Platoon followers.
     pub pv: u32,
 }
 
 impl RoleCounts {
-    pub fn add(&mut self, role: Role) {
+    pub(crate) fn add(&mut self, role: Role) {
         *self.get_mut(role) += 1;
-    }
-
-    pub fn get(&self, role: Role) -> u32 {
-        match role {
-            Role::HV => self.hv,
-            Role::LV1 => self.lv1,
-            Role::LV2 => self.lv2,
-            Role::PV => self.pv,
-        }
     }
 
     fn get_mut(&mut self, role: Role) -> &mut u32 {
@@ -147,16 +149,22 @@ impl RoleCounts {
 /// Every vehicle of a run, in driving order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Roster {
+    /// The ring's length and N.
     pub ring: RingSpec,
+    /// The strategy its CAVs follow.
     pub strategy: Strategy,
+    /// The communication topology.
     pub topology: Topology,
+    /// Every vehicle, by id.
     pub vehicles: Vec<Vehicle>,
 }
 
 /// The ring as the roster carries it (serialisable [`Ring`]).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RingSpec {
+    /// Circumference (m).
     pub length: f64,
+    /// N.
     pub vehicles: u32,
 }
 
@@ -185,7 +193,7 @@ impl Roster {
     }
 
     /// The roster of given placements (for hand-made traffic in tests).
-    pub fn from_placements(
+    pub(crate) fn from_placements(
         placements: &[composition::Placement],
         ring_length: f64,
         strategy: Strategy,
@@ -256,6 +264,7 @@ impl Roster {
         }
     }
 
+    /// The ring, for distances and gaps.
     pub fn ring(&self) -> Ring {
         Ring {
             length: self.ring.length,
@@ -263,6 +272,7 @@ impl Roster {
         }
     }
 
+    /// Vehicles per role.
     pub fn roles(&self) -> RoleCounts {
         let mut counts = RoleCounts::default();
         for vehicle in &self.vehicles {
@@ -271,7 +281,7 @@ impl Roster {
         counts
     }
 
-    pub fn cavs(&self) -> u32 {
+    pub(crate) fn cavs(&self) -> u32 {
         self.vehicles.iter().filter(|v| v.role.is_cav()).count() as u32
     }
 }

@@ -15,13 +15,16 @@ use crate::Kinematics;
 pub struct RunSpec {
     /// Run id: the `<run>` of every key.
     pub run: String,
+    /// The resolved, validated scenario.
     pub scenario: Scenario,
+    /// Its roster.
     pub roster: Roster,
     /// The launch file as the user wrote it (before `--set`).
     pub launch_file: String,
 }
 
 impl RunSpec {
+    /// The spec of run `run`: the scenario with its roster.
     pub fn new(
         run: impl Into<String>,
         scenario: Scenario,

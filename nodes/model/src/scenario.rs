@@ -14,27 +14,39 @@ use crate::topology::Topology;
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScenarioError {
     #[error("unknown scenario key `{0}`; expected one of: {keys}", keys = keys::names(|_| true))]
+    /// A key no table of [`KEYS`] has.
     UnknownKey(String),
     #[error("unknown table `[{0}]`; expected {tables}", tables = table_list())]
+    /// A table other than `[scenario]` and those of the dotted keys.
     UnknownTable(String),
     #[error("`{key}` = {value} is invalid: expected {expected}")]
+    /// A value out of the key's range or of the wrong type.
     BadValue {
+        /// The key.
         key: String,
+        /// The value as given.
         value: String,
+        /// What the key accepts.
         expected: String,
     },
     #[error("malformed --set `{0}`: expected key=value, e.g. --set penetration=0.4")]
+    /// A `--set` that is not `key=value`.
     MalformedSet(String),
     #[error("not valid TOML: {0}")]
+    /// A launch file that is not TOML.
     Toml(String),
     #[error(
         "`{key}` cannot change in a selective replay (recorded {recorded}, asked {asked}): \
          the recorded traffic fixes it; a replay may set {free}",
         free = keys::names(|key| key.replay == Replay::Free)
     )]
+    /// A key that fixes the recorded traffic, changed in a selective replay.
     FixedInReplay {
+        /// The key.
         key: String,
+        /// Its recorded value.
         recorded: String,
+        /// The value asked for.
         asked: String,
     },
 }
@@ -48,6 +60,7 @@ fn table_list() -> String {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
+    /// Label of the run (and of its default run id).
     pub name: String,
     /// Ring circumference (m).
     pub ring_length: f64,
@@ -61,6 +74,7 @@ pub struct Scenario {
     pub platoon_size: u32,
     /// Platoon intensity O in [0, 1]; 1 puts all CAVs in one block.
     pub platoon_intensity: f64,
+    /// The LV-PV strategy.
     pub strategy: Strategy,
     /// Simulated time (s), a whole number of steps.
     pub duration: f64,
@@ -68,7 +82,9 @@ pub struct Scenario {
     pub dt: f64,
     /// Samples with t > warmup enter fuel and emissions (s).
     pub warmup: f64,
+    /// Seed of the Markov composition and of the V2V loss draws.
     pub seed: u64,
+    /// What a CAV receives by V2V.
     pub topology: Topology,
     /// CAV actuator lag time constant (s); 0 turns it off (model section 10).
     #[serde(default)]
@@ -89,6 +105,7 @@ pub struct Scenario {
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Perturbation {
+    /// The vehicle whose command is replaced.
     pub vehicle: u32,
     /// Start (s).
     pub at: f64,
@@ -133,7 +150,7 @@ impl Scenario {
 
     /// The scenario of a launch file's tables: `[scenario]` and the tables
     /// of the dotted keys (`[topology]`, `[perturbation]`).
-    pub fn from_tables(tables: &toml::Table) -> Result<Scenario, ScenarioError> {
+    pub(crate) fn from_tables(tables: &toml::Table) -> Result<Scenario, ScenarioError> {
         let mut scenario = Scenario::default();
         for (name, value) in tables {
             let entries = match value.as_table() {

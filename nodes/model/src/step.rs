@@ -16,6 +16,7 @@ use crate::Kinematics;
 /// link's delay and loss).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct StepRule {
+    /// Step length (s).
     pub dt: f64,
     lag: Option<Lag>,
     perturbation: Option<Perturbation>,
@@ -24,6 +25,7 @@ pub struct StepRule {
 }
 
 impl StepRule {
+    /// The rule of `scenario`.
     pub fn new(scenario: &Scenario) -> StepRule {
         StepRule {
             dt: scenario.dt,
@@ -95,14 +97,18 @@ impl StepRule {
 /// One vehicle as a step sees it: its law and what it reads.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Driver {
+    /// The vehicle's id.
     pub id: u32,
+    /// Its law with its parameters.
     pub law: Law,
+    /// What its law reads.
     pub inputs: Inputs,
     /// Whether the actuator lag applies (CAVs).
     pub lagged: bool,
 }
 
 impl Driver {
+    /// The driver of a roster entry.
     pub fn new(vehicle: &Vehicle) -> Driver {
         Driver {
             id: vehicle.id,

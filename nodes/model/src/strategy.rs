@@ -8,7 +8,9 @@ use crate::laws::LawKind;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(try_from = "String", into = "String")]
 pub struct Strategy {
+    /// The law of platoon leaders (LV1, LV2).
     pub leader: LawKind,
+    /// The law of platoon followers (PV).
     pub follower: LawKind,
 }
 
@@ -37,13 +39,6 @@ impl Strategy {
             leader: LawKind::parse(leader)?,
             follower: LawKind::parse(follower)?,
         })
-    }
-
-    /// All ten strategies.
-    pub fn all() -> impl Iterator<Item = Strategy> {
-        STRATEGIES
-            .iter()
-            .map(|name| Strategy::parse(name).expect("listed strategies parse"))
     }
 }
 
@@ -77,7 +72,9 @@ mod tests {
 
     #[test]
     fn the_ten_strategies_parse_and_print_back() {
-        assert_eq!(Strategy::all().count(), 10);
+        assert!(STRATEGIES
+            .iter()
+            .all(|name| Strategy::parse(name).is_some()));
         for name in STRATEGIES {
             assert_eq!(Strategy::parse(name).unwrap().to_string(), name);
         }

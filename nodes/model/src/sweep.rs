@@ -23,6 +23,7 @@ use crate::scenario::{Scenario, ScenarioError};
 /// One run of a sweep: its scenario and the axis values that made it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Row {
+    /// The row's scenario, validated.
     pub scenario: Scenario,
     /// `(key, value)` as written in the grid, in axis order.
     pub axes: Vec<(String, String)>,
@@ -32,22 +33,35 @@ pub struct Row {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum GridError {
     #[error("grid file is not valid TOML: {0}")]
+    /// The file is not TOML.
     Toml(String),
     #[error("`grid` must be an array of [[grid]] blocks of axes")]
+    /// `grid` is not an array of tables.
     NotBlocks,
     #[error("grid axis `{0}` is empty: give it at least one value")]
+    /// An axis without values.
     EmptyAxis(String),
     #[error("grid axis `{0}` must be an array of values")]
+    /// An axis that is not an array.
     NotAnArray(String),
     #[error("the grid file has no [[grid]] block")]
+    /// No `[[grid]]` block.
     NoGrid,
     #[error("grid row {row}: {source}")]
-    Row { row: usize, source: ScenarioError },
+    /// A row (1-based) whose scenario is wrong.
+    Row {
+        /// The row, from 1.
+        row: usize,
+        /// What is wrong with its scenario.
+        source: ScenarioError,
+    },
     #[error(transparent)]
+    /// The fixed values are wrong.
     Scenario(#[from] ScenarioError),
 }
 
-/// The rows of a grid file, validated, with `sets` applied to every row.
+/// The rows of a grid file, validated. `sets` change the fixed values, so
+/// they reach every row; an axis of the same key still varies.
 pub fn rows(text: &str, sets: &[String]) -> Result<Vec<Row>, GridError> {
     let mut table: toml::Table = text
         .parse()
@@ -132,7 +146,9 @@ pub fn scenario_values(s: &Scenario) -> Vec<String> {
 /// A shard `I/N` (1 <= I <= N): rows i with i mod N = I - 1.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct Shard {
+    /// I, from 1.
     pub index: usize,
+    /// N, the number of shards.
     pub count: usize,
 }
 
@@ -153,6 +169,7 @@ impl std::str::FromStr for Shard {
 }
 
 impl Shard {
+    /// Whether row `row` (0-based) belongs to this shard.
     pub fn contains(&self, row: usize) -> bool {
         row % self.count == self.index - 1
     }

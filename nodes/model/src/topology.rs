@@ -37,6 +37,7 @@ pub enum Behind {
 }
 
 impl Topology {
+    /// Every topology.
     pub const ALL: [Topology; 5] = [
         Topology::Paper,
         Topology::Pf,
@@ -45,6 +46,7 @@ impl Topology {
         Topology::Bdl,
     ];
 
+    /// Its name in launch files.
     pub fn name(self) -> &'static str {
         match self {
             Topology::Paper => "paper",
@@ -55,6 +57,7 @@ impl Topology {
         }
     }
 
+    /// The topology named `name`.
     pub fn parse(name: &str) -> Option<Topology> {
         Topology::ALL.into_iter().find(|t| t.name() == name)
     }

@@ -20,7 +20,7 @@ pub fn advance(state: Kinematics, command: f64, dt: f64) -> Kinematics {
 
 /// The speed clamp and trapezoidal move under an acceleration `a` that is
 /// already within the limits.
-pub fn integrate(state: Kinematics, a: f64, dt: f64) -> Kinematics {
+pub(crate) fn integrate(state: Kinematics, a: f64, dt: f64) -> Kinematics {
     let v = (state.v + a * dt).clamp(0.0, V_MAX);
     Kinematics {
         x: state.x + 0.5 * (state.v + v) * dt,
@@ -38,6 +38,7 @@ pub struct Lag {
 }
 
 impl Lag {
+    /// The lag of time constant `eta` at steps of `dt`.
     pub fn new(eta: f64, dt: f64) -> Lag {
         Lag {
             factor: 1.0 - (-dt / eta).exp(),

@@ -14,11 +14,12 @@ pub struct Link {
     pub delay: u64,
     /// Probability that a message is lost.
     pub loss: f64,
+    /// Seed of the loss draws.
     pub seed: u64,
 }
 
 impl Link {
-    pub fn new(scenario: &Scenario) -> Link {
+    pub(crate) fn new(scenario: &Scenario) -> Link {
         Link {
             delay: scenario.delay_steps,
             loss: scenario.loss,
@@ -27,13 +28,13 @@ impl Link {
     }
 
     /// No delay and no loss: V2V values are the current states.
-    pub fn is_ideal(&self) -> bool {
+    pub(crate) fn is_ideal(&self) -> bool {
         self.delay == 0 && self.loss == 0.0
     }
 
     /// Whether the message from `from` to `to` for step `step` is lost:
     /// `u(seed, from, to, step) < loss`, a pure draw. Step 0 is never lost.
-    pub fn lost(&self, from: u32, to: u32, step: u64) -> bool {
+    pub(crate) fn lost(&self, from: u32, to: u32, step: u64) -> bool {
         step > 0
             && self.loss > 0.0
             && uniform_hash(self.seed, &[from as u64, to as u64, step]) < self.loss
@@ -49,7 +50,7 @@ pub struct Received {
 
 impl Received {
     /// Holding the step-0 states of `sources` (`initial(id)`).
-    pub fn new(sources: Vec<u32>, initial: impl Fn(u32) -> Kinematics) -> Received {
+    pub(crate) fn new(sources: Vec<u32>, initial: impl Fn(u32) -> Kinematics) -> Received {
         let states = sources.iter().map(|&id| initial(id)).collect();
         Received { sources, states }
     }
@@ -57,7 +58,7 @@ impl Received {
     /// At step k the messages for step `k - delay` arrive (none before
     /// `delay` steps have passed), except those `link` loses; `state_at(id, m)`
     /// is the state of `id` at step m.
-    pub fn update(
+    pub(crate) fn update(
         &mut self,
         link: &Link,
         receiver: u32,
@@ -75,7 +76,7 @@ impl Received {
     }
 
     /// The last state received from `id` (which must be a source).
-    pub fn get(&self, id: u32) -> Kinematics {
+    pub(crate) fn get(&self, id: u32) -> Kinematics {
         let i = self
             .sources
             .iter()

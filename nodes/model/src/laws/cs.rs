@@ -7,9 +7,13 @@ use crate::VEHICLE_LENGTH;
 /// CS gains (Table 2). `d_{i,i-1} = 0`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Cs {
+    /// Gain `q1`.
     pub q1: f64,
+    /// Gain `q2`.
     pub q2: f64,
+    /// Gain `q3` on the leader's acceleration.
     pub q3: f64,
+    /// Gain `q4` on the leader's speed difference.
     pub q4: f64,
 }
 

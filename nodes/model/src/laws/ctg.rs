@@ -16,8 +16,11 @@ pub const ACCELERATION_GAIN: f64 = 0.7;
 pub struct Ctg {
     /// Time gap `h` (s): 1.1 for leaders, 0.6 for followers.
     pub time_gap: f64,
+    /// Gap feedback gain `k_e`.
     pub gap_gain: f64,
+    /// Speed-difference gain `k_v`.
     pub speed_gain: f64,
+    /// Predecessor-acceleration gain `k`.
     pub acceleration_gain: f64,
 }
 

@@ -31,7 +31,9 @@ pub const STANDSTILL_GAP: f64 = 2.0;
 /// Speed and acceleration of another vehicle as the law sees them.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Motion {
+    /// Speed (m/s).
     pub v: f64,
+    /// Latest realised acceleration (m/s²).
     pub a: f64,
 }
 
@@ -70,11 +72,17 @@ pub trait CarFollowing {
 /// The name of a law, as it appears in strategies and rosters.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
 pub enum LawKind {
+    /// Intelligent Driver Model (human drivers).
     IDM,
+    /// Constant spacing (Eqs. 7-9).
     CS,
+    /// Constant time gap (Eqs. 10-12).
     CTG,
+    /// Variable time gap with relative speed (Eqs. 13-17).
     VTG1,
+    /// Variable time gap from own speed (Eqs. 18-21).
     VTG2,
+    /// Balanced spacing, BDBM (Eqs. 27-29).
     BS,
 }
 
@@ -126,11 +134,17 @@ impl std::fmt::Display for LawKind {
 /// One law with its parameters: the registry of laws.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Law {
+    /// See [`Idm`].
     Idm(Idm),
+    /// See [`Cs`].
     Cs(Cs),
+    /// See [`Ctg`].
     Ctg(Ctg),
+    /// See [`Vtg1`].
     Vtg1(Vtg1),
+    /// See [`Vtg2`].
     Vtg2(Vtg2),
+    /// See [`Bs`].
     Bs(Bs),
 }
 

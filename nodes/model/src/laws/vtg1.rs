@@ -11,8 +11,11 @@ pub struct Vtg1 {
     pub base_time_gap: f64,
     /// Relative-speed weight `mu` (s).
     pub relative_speed_weight: f64,
+    /// Gap feedback gain `k_e`.
     pub gap_gain: f64,
+    /// Speed-difference gain `k_v`.
     pub speed_gain: f64,
+    /// Predecessor-acceleration gain `k`.
     pub acceleration_gain: f64,
 }
 

@@ -12,8 +12,11 @@ pub struct Vtg2 {
     pub standstill_spacing: f64,
     /// Speed scale `m` (m/s).
     pub speed_scale: f64,
+    /// Gap feedback gain `k_e`.
     pub gap_gain: f64,
+    /// Speed-difference gain `k_v`.
     pub speed_gain: f64,
+    /// Predecessor-acceleration gain `k`.
     pub acceleration_gain: f64,
 }
 
