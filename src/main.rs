@@ -3,8 +3,9 @@
 //! The binary is thin: it parses the command line, calls the crates, and
 //! maps errors to exit codes (2 for bad input, 1 for a failure while running).
 
-mod commands;
+#[macro_use]
 mod output;
+mod commands;
 
 use std::process::ExitCode;
 

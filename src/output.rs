@@ -1,6 +1,34 @@
 //! What the commands print: summaries as a table or JSON, rates, warnings.
 
+use std::io::Write;
 use std::time::Duration;
+
+/// `println!` for the commands' output. A closed pipe (`platoon info REC |
+/// head`) ends the program quietly with exit code 0, as ripgrep does, instead
+/// of a panic; nothing is left to close by then, since every command prints
+/// its results after its files are written.
+macro_rules! outln {
+    ($($arg:tt)*) => {
+        $crate::output::line(format_args!($($arg)*))
+    };
+}
+
+/// Writes one line to stdout (see [`outln!`]).
+pub fn line(args: std::fmt::Arguments) {
+    let mut out = std::io::stdout().lock();
+    let written = out
+        .write_fmt(args)
+        .and_then(|()| out.write_all(b"\n"))
+        .and_then(|()| out.flush());
+    match written {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => std::process::exit(0),
+        Err(e) => {
+            eprintln!("error: cannot write to standard output: {e}");
+            std::process::exit(1);
+        }
+    }
+}
 
 use platoon_model::engine::Summary;
 
@@ -14,7 +42,7 @@ pub fn summary(summary: &Summary, json: bool) -> anyhow::Result<()> {
         );
     }
     if json {
-        println!("{}", serde_json::to_string(summary)?);
+        outln!("{}", serde_json::to_string(summary)?);
         return Ok(());
     }
     let per_km = |x: Option<f64>, digits: usize| match x {
@@ -22,27 +50,34 @@ pub fn summary(summary: &Summary, json: bool) -> anyhow::Result<()> {
         None => "undefined (standing traffic)".into(),
     };
     let r = &summary.roles;
-    println!("scenario     {}", summary.name);
-    println!(
+    outln!("scenario     {}", summary.name);
+    outln!(
         "strategy     {}  (topology {})",
-        summary.strategy, summary.topology
+        summary.strategy,
+        summary.topology
     );
-    println!(
+    outln!(
         "vehicles     {}  (CAVs {}: HV {}, LV1 {}, LV2 {}, PV {})",
-        summary.vehicles, summary.cavs, r.hv, r.lv1, r.lv2, r.pv
+        summary.vehicles,
+        summary.cavs,
+        r.hv,
+        r.lv1,
+        r.lv2,
+        r.pv
     );
-    println!(
+    outln!(
         "simulated    {} s in {} steps",
-        summary.duration, summary.steps
+        summary.duration,
+        summary.steps
     );
-    println!("mean speed   {:.3} m/s", f.mean_speed);
-    println!("fuel         {}", per_km(f.fuel_g_per_km, 2));
-    println!("CO2          {}", per_km(f.co2_g_per_km, 2));
-    println!("NOx          {}", per_km(f.nox_g_per_km, 5));
-    println!("VOC          {}", per_km(f.voc_g_per_km, 5));
-    println!("PM           {}", per_km(f.pm_g_per_km, 6));
-    println!("collisions   {}", f.collisions);
-    println!("min gap      {:.3} m", f.min_gap);
+    outln!("mean speed   {:.3} m/s", f.mean_speed);
+    outln!("fuel         {}", per_km(f.fuel_g_per_km, 2));
+    outln!("CO2          {}", per_km(f.co2_g_per_km, 2));
+    outln!("NOx          {}", per_km(f.nox_g_per_km, 5));
+    outln!("VOC          {}", per_km(f.voc_g_per_km, 5));
+    outln!("PM           {}", per_km(f.pm_g_per_km, 6));
+    outln!("collisions   {}", f.collisions);
+    outln!("min gap      {:.3} m", f.min_gap);
     Ok(())
 }
 

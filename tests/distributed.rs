@@ -138,10 +138,12 @@ fn other_topology_with_lag_and_perturbation_is_bit_identical() {
 
 #[test]
 fn two_runs_on_one_network_do_not_mix() {
-    // Run A listens on a loopback port; run B joins A's network through it.
+    // Run A listens on a loopback port; run B joins A's network through it
+    // and runs its whole course while A is still stepping (checked: A has
+    // not ended when B has), so their messages meet on one network.
     let endpoint = free_endpoint();
     let a_sets = [
-        "duration=30",
+        "duration=3600",
         "warmup=10",
         "vehicles=12",
         "strategy=CTG-CTG",
@@ -157,10 +159,14 @@ fn two_runs_on_one_network_do_not_mix() {
             .spawn()
             .unwrap()
     };
-    let a = spawn(&a_sets, &["--run", "run-a", "--listen", &endpoint]);
+    let mut a = spawn(&a_sets, &["--run", "run-a", "--listen", &endpoint]);
     std::thread::sleep(Duration::from_millis(300));
-    let b = spawn(&b_sets, &["--run", "run-b", "--connect", &endpoint]);
-    let (a, b) = (a.wait_with_output().unwrap(), b.wait_with_output().unwrap());
+    let b = spawn(&b_sets, &["--run", "run-b", "--connect", &endpoint]).wait_with_output();
+    assert!(
+        a.try_wait().unwrap().is_none(),
+        "run A ended before run B did"
+    );
+    let (a, b) = (a.wait_with_output().unwrap(), b.unwrap());
     assert_eq!(json(&a), json(&platoon(&with_sets("run", &a_sets, &[]))));
     assert_eq!(json(&b), json(&platoon(&with_sets("run", &b_sets, &[]))));
 }
@@ -443,4 +449,120 @@ fn the_default_recording_goes_to_the_results_folder_named_by_the_run() {
         .map(|e| e.unwrap().file_name())
         .collect();
     assert_eq!(top, vec![std::ffi::OsString::from("results")]);
+}
+
+#[test]
+fn a_scenario_name_never_becomes_a_path() {
+    // The name only labels the run id, whose characters are safe in a file
+    // name: the recording stays in results/recordings/, one file deep.
+    let dir = temp();
+    let launch_file = Path::new(env!("CARGO_MANIFEST_DIR")).join("launch/ring.toml");
+    let long = "n".repeat(300);
+    for name in ["../../../x/escape", "a/b*c", long.as_str()] {
+        let output = Command::new(env!("CARGO_BIN_EXE_platoon"))
+            .args(["launch", path_str(&launch_file)])
+            .args(["--set", &format!("name={name}")])
+            .args([
+                "--set",
+                "duration=1",
+                "--set",
+                "warmup=0",
+                "--set",
+                "vehicles=3",
+            ])
+            .current_dir(dir.path())
+            .output()
+            .unwrap();
+        assert!(output.status.success(), "{}", stderr(&output));
+    }
+    let files: Vec<String> = std::fs::read_dir(dir.path().join("results/recordings"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .collect();
+    assert_eq!(files.len(), 3, "{files:?}");
+    for file in &files {
+        let stem = file.strip_suffix(".mcap").unwrap();
+        assert!(platoon_messages::topics::is_valid_run_id(stem), "{file}");
+    }
+    assert!(files.iter().any(|f| f.starts_with("_________x_escape-")));
+    assert!(files.iter().any(|f| f.starts_with("a_b_c-")));
+    assert!(files
+        .iter()
+        .any(|f| f.starts_with(&format!("{}-", "n".repeat(64)))));
+    // Nothing was created outside the results folder, and nothing above it.
+    let top: Vec<_> = std::fs::read_dir(dir.path()).unwrap().collect();
+    assert_eq!(top.len(), 1);
+    assert!(!dir.path().parent().unwrap().join("x").exists());
+    // A run id that is not a safe name is refused.
+    for run in ["../x", ".hidden", "a/b"] {
+        let output = platoon(&with_sets(
+            "launch",
+            &["duration=1", "warmup=0"],
+            &["--run", run],
+        ));
+        common::assert_bad_input(&output, &format!("--run `{run}` is invalid"));
+    }
+}
+
+#[test]
+fn nodes_started_by_hand_in_any_order_end_cleanly_every_time() {
+    // A worker and a recorder started before their clock (clients wait for
+    // its endpoint), with the defaults of `platoon node`: every try, every
+    // node exits 0 and the recording holds every state. The recorder used
+    // to report a false abort when the clock's token overtook the last
+    // states (4 of 5 tries).
+    let dir = temp();
+    for attempt in 0..12 {
+        let endpoint = free_endpoint();
+        let run = format!("by-hand-{attempt}");
+        let recording = dir.path().join(format!("{run}.mcap"));
+        let node = |args: &[&str]| {
+            Command::new(env!("CARGO_BIN_EXE_platoon"))
+                .arg("node")
+                .args(args)
+                .args(["--run", &run, "--connect", &endpoint])
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap()
+        };
+        let worker = node(&["worker", "--vehicles", "0-5"]);
+        let recorder = node(&["recorder", "--out", path_str(&recording)]);
+        let launch_file = Path::new(env!("CARGO_MANIFEST_DIR")).join("launch/ring.toml");
+        let clock = platoon(&[
+            "node",
+            "clock",
+            path_str(&launch_file),
+            "--recorder",
+            "--run",
+            &run,
+            "--listen",
+            &endpoint,
+            "--set",
+            "duration=5",
+            "--set",
+            "warmup=0",
+            "--set",
+            "vehicles=6",
+            "--json",
+        ]);
+        let (worker, recorder) = (
+            worker.wait_with_output().unwrap(),
+            recorder.wait_with_output().unwrap(),
+        );
+        assert!(clock.status.success(), "try {attempt}: {}", stderr(&clock));
+        assert!(
+            worker.status.success(),
+            "try {attempt}: {}",
+            stderr(&worker)
+        );
+        assert!(
+            recorder.status.success(),
+            "try {attempt}: {}",
+            stderr(&recorder)
+        );
+        let states = state_payloads(&recording);
+        assert_eq!(states.len(), 6);
+        assert!(states.values().all(|s| s.len() == 51), "try {attempt}");
+    }
 }

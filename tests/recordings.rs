@@ -122,6 +122,20 @@ fn a_truncated_recording_is_analysed_up_to_its_last_complete_step() {
     let analysis: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
     let steps = analysis["complete_steps"].as_u64().unwrap();
     assert!(steps > 100 && steps < 6001, "{steps}");
+    // What it simulated is what was analysed: states 0..=K' of K' steps.
+    assert_eq!(analysis["steps"].as_u64(), Some(steps - 1));
+    assert_eq!(
+        analysis["duration"].as_f64(),
+        Some((steps - 1) as f64 * 0.1)
+    );
+    let table = platoon(&["analyze", path_str(&cut)]);
+    let text = String::from_utf8_lossy(&table.stdout).into_owned();
+    let expected = format!(
+        "simulated    {} s in {} steps",
+        (steps - 1) as f64 * 0.1,
+        steps - 1
+    );
+    assert!(text.contains(&expected), "{expected:?} not in\n{text}");
 }
 
 #[test]
@@ -307,4 +321,37 @@ fn newer_formats_and_unknown_schemas_are_named() {
     let output = platoon(&["info", path_str(&fine)]);
     assert!(output.status.success(), "{}", stderr(&output));
     assert!(String::from_utf8_lossy(&output.stdout).contains("1 chunks, zstd"));
+}
+
+#[test]
+fn output_into_a_closed_pipe_ends_quietly() {
+    // `platoon analyze REC --per-vehicle | head -c 10`: far more output than
+    // a pipe holds (3 000 vehicles), so the writes after the reader closed
+    // must fail, and the program must end with 0, as Unix tools do.
+    use std::io::Read;
+    let dir = tempfile::tempdir().unwrap();
+    let recording = dir.path().join("wide.mcap");
+    let sets = [
+        "vehicles=3000",
+        "ring_length=30000",
+        "duration=0.2",
+        "warmup=0",
+    ];
+    let output = platoon(&with_sets(
+        "run",
+        &sets,
+        &["--record", path_str(&recording)],
+    ));
+    assert!(output.status.success(), "{}", stderr(&output));
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(["analyze", path_str(&recording), "--per-vehicle"])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let mut head = [0u8; 10];
+    child.stdout.take().unwrap().read_exact(&mut head).unwrap();
+    let output = child.wait_with_output().unwrap();
+    assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
+    assert!(stderr(&output).is_empty(), "{}", stderr(&output));
 }

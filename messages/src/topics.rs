@@ -58,10 +58,17 @@ pub fn vehicle_of_state_key(run: &str, key: &str) -> Option<u32> {
     id.parse().ok()
 }
 
+/// The longest run id.
+pub const MAX_RUN_ID_LEN: usize = 100;
+
 /// True when `run` can be used inside a key expression (no wildcards,
 /// separators or empty chunks).
 pub fn is_valid_run_id(run: &str) -> bool {
+    // It also names the default recording: no path separators, no hidden or
+    // `..` names, a length any file system takes.
     !run.is_empty()
+        && run.len() <= MAX_RUN_ID_LEN
+        && !run.starts_with('.')
         && run
             .chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')

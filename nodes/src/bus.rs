@@ -71,6 +71,10 @@ pub fn check_zenoh_runtime() -> Result<(), String> {
 pub struct BusOptions {
     /// `peer`, `client` or `router`; peer by default.
     pub mode: Option<String>,
+    /// How long a client keeps trying its `connect` endpoints before it
+    /// gives up (Zenoh's default is one try), so that a node may start
+    /// before the one it connects to.
+    pub connect_patience: Option<std::time::Duration>,
     /// Endpoints to listen on (`tcp/127.0.0.1:7447`); none by default.
     pub listen: Vec<String>,
     /// Endpoints to connect to.
@@ -111,6 +115,13 @@ impl BusOptions {
         }
         if self.config_file.is_none() || !self.connect.is_empty() {
             set("connect/endpoints", list(&self.connect))?;
+        }
+        if let Some(patience) = self.connect_patience {
+            set("connect/timeout_ms", patience.as_millis().to_string())?;
+            set(
+                "connect/retry",
+                "{period_init_ms: 100, period_max_ms: 1000, period_increase_factor: 2}".into(),
+            )?;
         }
         if self.config_file.is_none() {
             set("scouting/multicast/enabled", "false".into())?;

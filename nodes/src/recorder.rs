@@ -69,13 +69,49 @@ impl Batch {
     }
 }
 
-/// How the run is ending, as the callbacks see it.
+/// How the run is ending, as the callbacks see it. News of each kind can
+/// arrive in any order: the clock's token travels at another priority than
+/// Stop and the states, and may overtake both.
 #[derive(Debug, Clone, Default, PartialEq)]
 struct Ending {
-    /// Why, and how long to wait for the last states.
-    ended: Option<(Ended, Duration)>,
+    /// Stop or Error, and how long to wait for the last states after it.
+    control: Option<(Ended, Duration)>,
+    /// The clock's liveliness token vanished.
+    clock_left: bool,
     /// Every vehicle's last state is in.
     all_in: bool,
+}
+
+impl Ending {
+    /// Whether the run is ending: Stop, Error, or the clock gone.
+    fn begun(&self) -> bool {
+        self.control.is_some() || self.clock_left
+    }
+
+    /// How long to wait for the last states once the end has begun.
+    fn grace(&self) -> Duration {
+        self.control.as_ref().map_or(GRACE, |(_, grace)| *grace)
+    }
+
+    /// How the run ended: as Stop or Error said; without either, a clock
+    /// that left once every last state was in ended a complete run, one
+    /// that left before aborted it.
+    fn verdict(&self) -> Ended {
+        match &self.control {
+            Some((ended, _)) => ended.clone(),
+            None if self.all_in => Ended::Stopped,
+            None => Ended::Aborted("the clock left the run".into()),
+        }
+    }
+
+    /// Merges news: the first Stop or Error counts, the rest accumulates.
+    fn merge(&mut self, news: Ending) {
+        if self.control.is_none() {
+            self.control = news.control;
+        }
+        self.clock_left |= news.clock_left;
+        self.all_in |= news.all_in;
+    }
 }
 
 /// The recorder's bookkeeping, free of I/O: messages in, batches out.
@@ -194,8 +230,9 @@ impl Recorder {
         Answer {
             ready: false,
             ending: ended.map(|ended| Ending {
-                ended: Some(ended),
+                control: Some(ended),
                 all_in: self.finished == n,
+                ..Ending::default()
             }),
         }
     }
@@ -220,24 +257,18 @@ impl Recorder {
         Answer {
             ready: false,
             ending: all_in.then_some(Ending {
-                ended: None,
                 all_in: true,
+                ..Ending::default()
             }),
         }
     }
 
-    /// The clock's token vanished: after the last step that is the end of
-    /// the run (the token can overtake Stop), before it an abort.
+    /// The clock's token vanished.
     fn clock_left(&self) -> Ending {
-        let all_in = self.finished == self.vehicles();
-        let ended = if all_in {
-            Ended::Stopped
-        } else {
-            Ended::Aborted("the clock left the run".into())
-        };
         Ending {
-            ended: Some((ended, GRACE)),
-            all_in,
+            clock_left: true,
+            all_in: self.finished == self.vehicles(),
+            ..Ending::default()
         }
     }
 
@@ -295,14 +326,11 @@ impl Node {
         }
     }
 
-    /// Merges news of the ending: the first reason counts.
+    /// Merges news of the ending ([`Ending::merge`]).
     fn update(&self, news: Ending) {
         self.ending.send_if_modified(|ending| {
             let before = ending.clone();
-            ending.all_in |= news.all_in;
-            if ending.ended.is_none() {
-                ending.ended = news.ended;
-            }
+            ending.merge(news);
             *ending != before
         });
     }
@@ -346,16 +374,16 @@ async fn wait_for_end(
     news: &mut watch::Receiver<Ending>,
     cancel: impl std::future::Future<Output = ()>,
 ) -> Ended {
-    let ended = tokio::select! {
-        ending = news.wait_for(|e| e.ended.is_some()) => match ending {
-            Ok(ending) => ending.ended.clone(),
-            Err(_) => Some((Ended::Aborted("the session closed".into()), Duration::ZERO)),
+    let grace = tokio::select! {
+        ending = news.wait_for(Ending::begun) => match ending {
+            Ok(ending) => ending.grace(),
+            Err(_) => return Ended::Aborted("the session closed".into()),
         },
-        _ = cancel => Some((Ended::Aborted("interrupted".into()), Duration::ZERO)),
+        _ = cancel => return Ended::Aborted("interrupted".into()),
     };
-    let (ended, grace) = ended.expect("waited for an end");
     let _ = tokio::time::timeout(grace, news.wait_for(|e| e.all_in)).await;
-    ended
+    let verdict = news.borrow().verdict();
+    verdict
 }
 
 /// Records run `spec` into `writer` (created first, so that a path that
@@ -506,29 +534,59 @@ mod tests {
     #[test]
     fn stop_waits_for_the_last_states() {
         let (mut r, batches) = recorder();
-        let early = r.clock_left();
-        let aborted = Ended::Aborted("the clock left the run".into());
-        assert_eq!(early.ended, Some((aborted, GRACE)));
+        let mut ending = Ending::default();
+        assert!(!ending.begun());
         for id in 0..2 {
             let (key, payload) = state(&r, id, 2);
             assert_eq!(r.handle(&key, &payload).ending, None);
         }
         let (key, stop) = control(Control::Stop);
-        let stopping = Ending {
-            ended: Some((Ended::Stopped, GRACE)),
-            all_in: false,
-        };
-        assert_eq!(r.handle(&key, &stop).ending, Some(stopping));
+        let stopping = r.handle(&key, &stop).ending.expect("Stop begins the end");
+        assert_eq!(stopping.control, Some((Ended::Stopped, GRACE)));
+        assert!(!stopping.all_in);
+        ending.merge(stopping);
+        assert!(ending.begun());
         let (key, last) = state(&r, 2, 2);
-        let all_in = Ending {
-            ended: None,
-            all_in: true,
-        };
-        assert_eq!(r.handle(&key, &last).ending, Some(all_in));
-        // The clock's token vanishing now is the end of a complete run.
-        assert_eq!(r.clock_left().ended, Some((Ended::Stopped, GRACE)));
+        let all_in = r
+            .handle(&key, &last)
+            .ending
+            .expect("the last state is news");
+        ending.merge(all_in);
+        assert!(ending.all_in);
+        assert_eq!(ending.verdict(), Ended::Stopped);
         r.finish();
         let count: usize = batches.iter().map(|b| b.records.len()).sum();
         assert_eq!(count, 4);
+    }
+
+    #[test]
+    fn the_clock_leaving_before_the_last_states_is_no_abort_once_they_come() {
+        // The token vanishing overtook Stop and the last states (seen with
+        // recorders started by hand): the run is complete all the same.
+        let (mut r, _batches) = recorder();
+        let mut ending = Ending::default();
+        ending.merge(r.clock_left());
+        assert!(ending.begun());
+        assert_eq!(ending.grace(), GRACE);
+        let aborted = Ended::Aborted("the clock left the run".into());
+        assert_eq!(ending.verdict(), aborted);
+        for id in 0..3 {
+            let (key, payload) = state(&r, id, 2);
+            if let Some(news) = r.handle(&key, &payload).ending {
+                ending.merge(news);
+            }
+        }
+        assert_eq!(ending.verdict(), Ended::Stopped);
+        // A late Stop changes nothing; an Error would have said so.
+        let (key, stop) = control(Control::Stop);
+        ending.merge(r.handle(&key, &stop).ending.unwrap());
+        assert_eq!(ending.verdict(), Ended::Stopped);
+        let mut failed = Ending::default();
+        failed.merge(r.clock_left());
+        let (key, error) = control(Control::Error {
+            message: "step 7: no state".into(),
+        });
+        failed.merge(r.handle(&key, &error).ending.unwrap());
+        assert_eq!(failed.verdict(), Ended::Aborted("step 7: no state".into()));
     }
 }

@@ -76,8 +76,12 @@ pub fn analyze(
             per_role.insert(role, Totals::combine(of_role).figures());
         }
     }
+    let mut summary = Summary::new(&scenario, &spec.roster, totals);
+    // A truncated recording simulated only up to its last complete step.
+    summary.steps = summary.steps.min(next_step.saturating_sub(1));
+    summary.duration = scenario.time(summary.steps);
     Ok(Analysis {
-        summary: Summary::new(&scenario, &spec.roster, totals),
+        summary,
         per_role,
         per_vehicle: if per_vehicle {
             totals.iter().map(Totals::figures).collect()

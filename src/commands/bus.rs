@@ -29,6 +29,7 @@ impl BusArgs {
         }
         Ok(BusOptions {
             mode,
+            connect_patience: None,
             listen: self.listen.clone(),
             connect: self.connect.clone(),
             config_file: self.zenoh_config.clone(),

@@ -167,23 +167,31 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         draw(dir, &experiments)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&experiments)?);
+        outln!("{}", serde_json::to_string_pretty(&experiments)?);
         return Ok(());
     }
-    println!(
+    outln!(
         "Composition, N = {}, S = {}, p = 0.01 .. 0.99 (Table 1; RMSE where the theory is constant)",
         args.vehicles, args.platoon_size
     );
-    println!(
+    outln!(
         "{:>4} {:>8} {:>5} {:>12} {:>12}",
-        "O", "samples", "role", "R^2", "RMSE"
+        "O",
+        "samples",
+        "role",
+        "R^2",
+        "RMSE"
     );
     for e in &experiments {
         for f in &e.fits {
             let r2 = f.r_squared.map_or("-".to_string(), |r| format!("{r:.4}"));
-            println!(
+            outln!(
                 "{:>4} {:>8} {:>5} {:>12} {:>12.5}",
-                e.intensity, e.samples, f.role, r2, f.rmse
+                e.intensity,
+                e.samples,
+                f.role,
+                r2,
+                f.rmse
             );
         }
     }

@@ -46,7 +46,9 @@ pub struct Args {
     json: bool,
 }
 
-/// A run id from the scenario name and the clock, safe in a key expression.
+/// A run id from the scenario name and the clock, safe in a key expression
+/// and as a file name: other characters than letters, digits, `-` and `_`
+/// become `_`, and the name part is at most 64 characters.
 pub fn default_run_id(name: &str) -> String {
     let millis = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
@@ -54,6 +56,7 @@ pub fn default_run_id(name: &str) -> String {
         .unwrap_or(0);
     let name: String = name
         .chars()
+        .take(64)
         .map(|c| {
             if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
                 c
@@ -63,6 +66,19 @@ pub fn default_run_id(name: &str) -> String {
         })
         .collect();
     format!("{name}-{millis}")
+}
+
+/// The run id `--run` gives, checked, or else [`default_run_id`].
+pub fn run_id(given: Option<&str>, name: &str) -> anyhow::Result<String> {
+    match given {
+        None => Ok(default_run_id(name)),
+        Some(run) if topics::is_valid_run_id(run) => Ok(run.to_string()),
+        Some(run) => Err(crate::bad_input(format!(
+            "--run `{run}` is invalid: expected at most {} letters, digits, '-', '_' or '.', \
+             not starting with '.'",
+            topics::MAX_RUN_ID_LEN
+        ))),
+    }
 }
 
 /// Where a run's recording goes unless `--record` says: a folder for
@@ -84,15 +100,7 @@ pub fn timeout(key: &str, seconds: f64) -> anyhow::Result<Duration> {
 
 pub fn main(args: Args) -> anyhow::Result<()> {
     let (scenario, launch_file) = super::load_scenario(&args.file, &args.sets)?;
-    let run = args
-        .run
-        .clone()
-        .unwrap_or_else(|| default_run_id(&scenario.name));
-    if !topics::is_valid_run_id(&run) {
-        return Err(crate::bad_input(format!(
-            "--run `{run}` is invalid: expected letters, digits, '-', '_' or '.'"
-        )));
-    }
+    let run = run_id(args.run.as_deref(), &scenario.name)?;
     let record = (!args.no_record).then(|| {
         args.record
             .clone()

@@ -24,9 +24,11 @@ struct Common {
     /// Run id: the <run> of every key.
     #[arg(long)]
     run: String,
-    /// Zenoh mode: peer, client or router.
-    #[arg(long, default_value = "peer", value_parser = ["peer", "client", "router"])]
-    mode: String,
+    /// Zenoh mode: peer, client or router. The clock is a peer by default,
+    /// the other nodes clients (of the clock's or a router's endpoint, which
+    /// `--connect` names): peers do not pass on what other peers publish.
+    #[arg(long, value_parser = ["peer", "client", "router"])]
+    mode: Option<String>,
     /// Seconds to wait for the clock to serve the run.
     #[arg(long, default_value_t = 60.0)]
     patience: f64,
@@ -83,6 +85,13 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         // runtime. A `ZENOH_RUNTIME` the user set wins.
         std::env::set_var("ZENOH_RUNTIME", platoon_nodes::bus::ONE_THREAD_RUNTIME);
     }
+    let common = match &args.node {
+        Node::Clock { common, .. }
+        | Node::Vehicle { common, .. }
+        | Node::Worker { common, .. }
+        | Node::Recorder { common, .. } => common,
+    };
+    super::launch::run_id(Some(&common.run), "")?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -98,11 +107,8 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             } => {
                 let (scenario, launch_file) = super::load_scenario(&file, &sets)?;
                 let spec = RunSpec::new(common.run.clone(), scenario, launch_file);
-                let session = common
-                    .bus
-                    .options(Some(common.mode.clone()))?
-                    .open()
-                    .await?;
+                let mode = common.mode.clone().unwrap_or_else(|| "peer".into());
+                let session = common.bus.options(Some(mode))?.open().await?;
                 let options = ClockOptions {
                     expect_recorder: recorder,
                     startup_timeout: super::launch::timeout("patience", common.patience)?,
@@ -160,14 +166,22 @@ async fn join(
     common: &Common,
     hosts_vehicles: bool,
 ) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
-    let bus = common.bus.options(Some(common.mode.clone()))?;
+    let mode = common.mode.clone().unwrap_or_else(|| "client".into());
+    if mode == "client" && common.bus.connect.is_empty() && common.bus.zenoh_config.is_none() {
+        return Err(crate::bad_input(format!(
+            "a {mode} node needs --connect ENDPOINT: the endpoint the clock or the launcher \
+             listens on (`--listen`), or a Zenoh router's"
+        )));
+    }
+    let patience = super::launch::timeout("patience", common.patience)?;
+    let bus = common.bus.options(Some(mode.clone()))?;
     let session = platoon_nodes::bus::BusOptions {
         hosts_vehicles,
+        connect_patience: (mode == "client").then_some(patience),
         ..bus
     }
     .open()
     .await?;
-    let patience = super::launch::timeout("patience", common.patience)?;
     let spec = spec::fetch(
         &session,
         &common.run,

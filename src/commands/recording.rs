@@ -54,16 +54,19 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
         Some((count, kinds)) => format!("{count} chunks, {}", kinds.join(", ")),
         None => "no summary section: not closed properly".to_string(),
     };
-    println!(
+    outln!(
         "file         {} ({size} bytes, {chunks})",
         args.recording.display()
     );
-    println!("run          {}", spec.run);
-    println!(
+    outln!("run          {}", spec.run);
+    outln!(
         "scenario     {} ({} s, dt {} s, warmup {} s)",
-        s.name, s.duration, s.dt, s.warmup
+        s.name,
+        s.duration,
+        s.dt,
+        s.warmup
     );
-    println!(
+    outln!(
         "traffic      {} vehicles on {} m, p = {}, S = {}, O = {}",
         spec.roster.ring.vehicles,
         s.ring_length,
@@ -71,37 +74,41 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
         s.platoon_size,
         s.platoon_intensity
     );
-    println!(
+    outln!(
         "strategy     {}  (topology {})",
-        spec.roster.strategy, spec.roster.topology
+        spec.roster.strategy,
+        spec.roster.topology
     );
-    println!(
+    outln!(
         "roles        HV {}, LV1 {}, LV2 {}, PV {}",
-        r.hv, r.lv1, r.lv2, r.pv
+        r.hv,
+        r.lv1,
+        r.lv2,
+        r.pv
     );
     if total > 0 {
-        println!(
+        outln!(
             "messages     {total} from t = {} s to {} s",
             start as f64 / 1e9,
             end as f64 / 1e9
         );
     } else {
-        println!("messages     0");
+        outln!("messages     0");
     }
-    println!("channels     {}", topics.len());
+    outln!("channels     {}", topics.len());
     let shown = 8;
     for (topic, (count, first, last)) in topics.iter().take(shown) {
-        println!(
+        outln!(
             "  {topic:<40} {count:>8} msgs  {:.1}..{:.1} s",
             *first as f64 / 1e9,
             *last as f64 / 1e9
         );
     }
     if topics.len() > shown {
-        println!("  ... and {} more channels", topics.len() - shown);
+        outln!("  ... and {} more channels", topics.len() - shown);
     }
     if let Some(e) = truncated {
-        println!("warning      {e}");
+        outln!("warning      {e}");
     }
     Ok(())
 }
@@ -135,17 +142,22 @@ pub fn analyze_command(args: AnalyzeArgs) -> anyhow::Result<()> {
         eprintln!("warning: {warning}");
     }
     if args.json {
-        println!("{}", serde_json::to_string(&analysis)?);
+        outln!("{}", serde_json::to_string(&analysis)?);
         return Ok(());
     }
     output::summary(&analysis.summary, false)?;
-    println!(
+    outln!(
         "\n{:<5} {:>10} {:>12} {:>12} {:>10} {:>9}",
-        "role", "speed m/s", "fuel g/km", "CO2 g/km", "collisions", "min gap"
+        "role",
+        "speed m/s",
+        "fuel g/km",
+        "CO2 g/km",
+        "collisions",
+        "min gap"
     );
     let fmt = |x: Option<f64>| x.map_or("-".to_string(), |x| format!("{x:.2}"));
     for (role, f) in &analysis.per_role {
-        println!(
+        outln!(
             "{:<5} {:>10.3} {:>12} {:>12} {:>10} {:>9.3}",
             role.name(),
             f.mean_speed,
@@ -156,9 +168,14 @@ pub fn analyze_command(args: AnalyzeArgs) -> anyhow::Result<()> {
         );
     }
     if args.per_vehicle {
-        println!(
+        outln!(
             "\n{:>4} {:<5} {:>10} {:>12} {:>10} {:>9}",
-            "id", "role", "speed m/s", "fuel g/km", "collisions", "min gap"
+            "id",
+            "role",
+            "speed m/s",
+            "fuel g/km",
+            "collisions",
+            "min gap"
         );
         for (vehicle, f) in analysis
             .spec
@@ -167,7 +184,7 @@ pub fn analyze_command(args: AnalyzeArgs) -> anyhow::Result<()> {
             .iter()
             .zip(&analysis.per_vehicle)
         {
-            println!(
+            outln!(
                 "{:>4} {:<5} {:>10.3} {:>12} {:>10} {:>9.3}",
                 vehicle.id,
                 vehicle.role.name(),

@@ -117,22 +117,23 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             summary: outcome.summary,
         };
         if args.json {
-            println!("{}", serde_json::to_string(&report)?);
+            outln!("{}", serde_json::to_string(&report)?);
             return Ok(());
         }
         let f = &report.live_figures;
-        println!(
+        outln!(
             "live vehicles {:?} ({} inside the recorded traffic)",
-            report.live, report.summary.strategy
+            report.live,
+            report.summary.strategy
         );
-        println!("  mean speed  {:.3} m/s", f.mean_speed);
-        println!(
+        outln!("  mean speed  {:.3} m/s", f.mean_speed);
+        outln!(
             "  fuel        {}",
             f.fuel_g_per_km
                 .map_or("undefined".into(), |x| format!("{x:.2} g/km"))
         );
-        println!("  collisions  {}", f.collisions);
-        println!("  min gap     {:.3} m", f.min_gap);
+        outln!("  collisions  {}", f.collisions);
+        outln!("  min gap     {:.3} m", f.min_gap);
         return Ok(());
     }
     let options = ReplayOptions {

@@ -30,10 +30,7 @@ pub struct Args {
 
 pub fn main(args: Args) -> anyhow::Result<()> {
     let (scenario, launch_file) = super::load_scenario(&args.file, &args.sets)?;
-    let run = args
-        .run
-        .clone()
-        .unwrap_or_else(|| super::launch::default_run_id(&scenario.name));
+    let run = super::launch::run_id(args.run.as_deref(), &scenario.name)?;
     let spec = RunSpec::new(run, scenario, launch_file);
     let started = Instant::now();
     let summary = match &args.record {

@@ -118,20 +118,26 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         draw(dir, args.speed)?;
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&report)?);
+        outln!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
-    println!(
+    outln!(
         "Eq. (26) at v_e = {} m/s: g_v^2 - 2 g_v g_dv - 2 (1 - k) g_x >= 0 and 0 <= k <= 1",
         args.speed
     );
-    println!(
+    outln!(
         "{:<26} {:>9} {:>9} {:>9} {:>9} {:>6} {:>10}  stable",
-        "law", "gap (m)", "g_v", "g_x", "g_dv", "k", "Eq. 26"
+        "law",
+        "gap (m)",
+        "g_v",
+        "g_x",
+        "g_dv",
+        "k",
+        "Eq. 26"
     );
     let print = |r: &Row| {
         let p = &r.partials;
-        println!(
+        outln!(
             "{:<26} {:>9.3} {:>9.5} {:>9.5} {:>9.5} {:>6.3} {:>10.5}  {}",
             r.law,
             p.gap,
@@ -144,10 +150,10 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         )
     };
     report.table_4.iter().for_each(print);
-    println!("\nVTG2 over the speed range (Fig. 6):");
-    println!("{:>8} {:>10}  stable", "v (m/s)", "Eq. 26");
+    outln!("\nVTG2 over the speed range (Fig. 6):");
+    outln!("{:>8} {:>10}  stable", "v (m/s)", "Eq. 26");
     for r in &report.vtg2_over_speed {
-        println!(
+        outln!(
             "{:>8.2} {:>10.5}  {}",
             r.partials.speed,
             r.criterion,
