@@ -1,11 +1,13 @@
 //! `platoon`: connected automated vehicle platoons in mixed traffic.
 //!
 //! The binary is thin: it parses the command line, calls the crates, and
-//! maps errors to exit codes (2 for bad input, 1 for a failure while running).
+//! maps errors to exit codes (2 for bad input, 1 for a failure while running,
+//! 128 + n for a command that signal n stopped cleanly).
 
 #[macro_use]
 mod output;
 mod commands;
+mod signals;
 
 use std::process::ExitCode;
 
@@ -66,6 +68,14 @@ fn main() -> ExitCode {
         Err(error) => Err(error),
         Ok(()) => dispatch(cli.command),
     };
+    // A command a signal stopped has closed what it wrote; it says so with
+    // 128 + the signal's number.
+    if let Some(code) = signals::exit_code() {
+        if let Err(error) = &result {
+            eprintln!("error: {error:#}");
+        }
+        return ExitCode::from(code);
+    }
     match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(error) => {

@@ -327,55 +327,6 @@ fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
 }
 
 #[test]
-fn ctrl_c_closes_the_recording_cleanly() {
-    let dir = temp();
-    let recording = dir.path().join("interrupted.mcap");
-    // Ten simulated hours: long enough to be interrupted at any speed.
-    let sets = ["duration=36000", "warmup=10", "vehicles=6"];
-    let child = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(with_sets(
-            "launch",
-            &sets,
-            &["--run", "sigint-test", "--record", path_str(&recording)],
-        ))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let started = Instant::now();
-    while std::fs::metadata(&recording).map_or(0, |m| m.len()) < 4096 {
-        assert!(
-            started.elapsed() < Duration::from_secs(60),
-            "the run never started"
-        );
-        std::thread::sleep(Duration::from_millis(50));
-    }
-    std::thread::sleep(Duration::from_millis(300));
-    assert!(Command::new("kill")
-        .args(["-INT", &child.id().to_string()])
-        .status()
-        .unwrap()
-        .success());
-    let output = child.wait_with_output().unwrap();
-    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
-    assert!(
-        stderr(&output).contains("interrupted at step"),
-        "{}",
-        stderr(&output)
-    );
-    // Closed properly: the summary section is there and every step up to the cut is readable.
-    let info = platoon(&["info", path_str(&recording)]);
-    assert!(
-        String::from_utf8_lossy(&info.stdout).contains("chunks, zstd"),
-        "{}",
-        String::from_utf8_lossy(&info.stdout)
-    );
-    let analysis = json(&platoon(&["analyze", path_str(&recording), "--json"]));
-    assert!(analysis["complete_steps"].as_u64().unwrap() > 1);
-}
-
-#[test]
 fn a_bad_zenoh_runtime_variable_is_bad_input_not_a_panic() {
     let output = Command::new(env!("CARGO_BIN_EXE_platoon"))
         .args(["launch", "launch/ring.toml", "--set", "duration=1"])

@@ -100,7 +100,7 @@ pub async fn launch(
     spec: Arc<RunSpec>,
     options: &LaunchOptions,
     progress: impl FnMut(u64),
-    cancel: impl Future<Output = ()>,
+    cancel: impl Future<Output = String>,
 ) -> anyhow::Result<Outcome> {
     let mut bus = options.bus.clone();
     let endpoint = match options.hosting {
@@ -216,7 +216,7 @@ pub(crate) async fn lockstep(
     clock_options: &ClockOptions,
     start: impl FnOnce(&Session) -> anyhow::Result<Nodes>,
     progress: impl FnMut(u64),
-    cancel: impl Future<Output = ()>,
+    cancel: impl Future<Output = String>,
 ) -> anyhow::Result<(ClockReport, Option<RecorderReport>)> {
     let writer = record
         .map(|path| RecordingWriter::create(path, spec))
@@ -284,6 +284,7 @@ fn spawn_node(
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .kill_on_drop(true);
+    end_with_parent(&mut command);
     let child = command.spawn().with_context(|| {
         format!(
             "starting {} node {}",
@@ -293,6 +294,35 @@ fn spawn_node(
     })?;
     Ok(child)
 }
+
+/// A child gets SIGTERM when the launcher dies, by any means (SIGKILL
+/// too), and stops as on any SIGTERM: it leaves the run and exits. Linux
+/// sends the parent-death signal when the spawning *thread* ends: nodes are
+/// spawned from the runtime's worker threads, which live as long as the
+/// launcher.
+#[cfg(target_os = "linux")]
+fn end_with_parent(command: &mut Command) {
+    let parent = std::process::id() as libc::pid_t;
+    // SAFETY: between fork and exec the closure makes only async-signal-safe
+    // calls (prctl, getppid, raise) and allocates nothing.
+    unsafe {
+        command.pre_exec(move || {
+            if libc::prctl(libc::PR_SET_PDEATHSIG, libc::SIGTERM) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            // The launcher may have died before the prctl.
+            if libc::getppid() != parent {
+                libc::raise(libc::SIGTERM);
+            }
+            Ok(())
+        });
+    }
+}
+
+/// Elsewhere the clock's liveliness token is the only tie: a node whose
+/// clock leaves mid-run stops.
+#[cfg(not(target_os = "linux"))]
+fn end_with_parent(_: &mut Command) {}
 
 /// Parses a vehicle range `A-B` (inclusive) or a single id.
 pub fn parse_vehicles(text: &str) -> Result<Vec<u32>, BadInput> {

@@ -76,7 +76,7 @@ fn read_messages(
 pub async fn replay(
     path: &Path,
     options: &ReplayOptions,
-    cancel: impl Future<Output = ()>,
+    cancel: impl Future<Output = String>,
 ) -> anyhow::Result<ReplayReport> {
     let mut recorded = RecordingReader::open(path)?.spec().clone();
     let old_prefix = format!("{}/", topics::run_prefix(&recorded.run));
@@ -194,7 +194,7 @@ pub async fn replay_live(
     record: Option<PathBuf>,
     bus: &BusOptions,
     progress: impl FnMut(u64),
-    cancel: impl Future<Output = ()>,
+    cancel: impl Future<Output = String>,
 ) -> anyhow::Result<LiveOutcome> {
     let recorded = RecordingReader::open(path)?.spec().clone();
     let n = recorded.roster.ring.vehicles;

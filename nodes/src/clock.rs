@@ -64,7 +64,7 @@ enum Event {
 }
 
 /// Runs the clock of `spec` on `session`. `progress` is told every finished
-/// step; `cancel` (Ctrl-C) aborts the run. A failure once the clock is on
+/// step; `cancel` (a signal, whose name it gives) aborts the run. A failure once the clock is on
 /// the bus (in the handshake or a step) is told to every node
 /// (`Control::Error`) before the error returns.
 pub async fn run(
@@ -72,7 +72,7 @@ pub async fn run(
     spec: &RunSpec,
     options: &ClockOptions,
     mut progress: impl FnMut(u64),
-    cancel: impl Future<Output = ()>,
+    cancel: impl Future<Output = String>,
 ) -> anyhow::Result<ClockReport> {
     let run = spec.run.as_str();
     let _roster = crate::spec::serve(session, spec).await?;
@@ -156,7 +156,7 @@ impl Clock<'_> {
     async fn steps(
         &mut self,
         progress: &mut impl FnMut(u64),
-        cancel: &mut Pin<&mut impl Future<Output = ()>>,
+        cancel: &mut Pin<&mut impl Future<Output = String>>,
     ) -> anyhow::Result<Instant> {
         self.handshake(cancel).await?;
         let steps = self.spec.scenario.steps();
@@ -180,7 +180,7 @@ impl Clock<'_> {
     /// every step-0 state is in.
     async fn handshake(
         &mut self,
-        cancel: &mut Pin<&mut impl Future<Output = ()>>,
+        cancel: &mut Pin<&mut impl Future<Output = String>>,
     ) -> anyhow::Result<()> {
         let n = self.lockstep.states.len() as u32;
         let mut expected: BTreeSet<String> = (0..n).map(vehicle_node).collect();
@@ -193,7 +193,7 @@ impl Clock<'_> {
         while !(expected.is_empty() && self.lockstep.complete()) {
             tokio::select! {
                 biased;
-                _ = cancel.as_mut() => bail!("interrupted during the handshake"),
+                why = cancel.as_mut() => bail!("interrupted by {why} during the handshake"),
                 _ = hello.tick() => {
                     if started.elapsed() > timeout {
                         let missing: Vec<_> = expected.iter().take(10).cloned().collect();
@@ -221,7 +221,7 @@ impl Clock<'_> {
     async fn step(
         &mut self,
         k: u64,
-        cancel: &mut Pin<&mut impl Future<Output = ()>>,
+        cancel: &mut Pin<&mut impl Future<Output = String>>,
     ) -> anyhow::Result<()> {
         self.lockstep.expect();
         let tick = Tick {
@@ -235,7 +235,7 @@ impl Clock<'_> {
         while !self.lockstep.complete() {
             let event = tokio::select! {
                 biased;
-                _ = cancel.as_mut() => bail!("interrupted at step {next}"),
+                why = cancel.as_mut() => bail!("interrupted by {why} at step {next}"),
                 event = tokio::time::timeout_at(deadline, self.inbox.recv()) => event,
             };
             match event {
@@ -244,8 +244,10 @@ impl Clock<'_> {
                     self.lockstep.missing()
                 ),
                 Ok(Some(Event::State(s))) => self.lockstep.receive(&s, next),
+                // A recorder the run does not wait for may come and go.
                 Ok(Some(Event::Left(node)))
-                    if node.starts_with("vehicle/") || node == RECORDER_NODE =>
+                    if node.starts_with("vehicle/")
+                        || (node == RECORDER_NODE && self.options.expect_recorder) =>
                 {
                     bail!("{} left the run at step {next}", node.replace('/', " "))
                 }

@@ -372,14 +372,14 @@ fn spawn_writer(
 /// state is in or the grace period is over; how the run ended.
 async fn wait_for_end(
     news: &mut watch::Receiver<Ending>,
-    cancel: impl std::future::Future<Output = ()>,
+    cancel: impl std::future::Future<Output = String>,
 ) -> Ended {
     let grace = tokio::select! {
         ending = news.wait_for(Ending::begun) => match ending {
             Ok(ending) => ending.grace(),
             Err(_) => return Ended::Aborted("the session closed".into()),
         },
-        _ = cancel => return Ended::Aborted("interrupted".into()),
+        why = cancel => return Ended::Aborted(format!("interrupted by {why}")),
     };
     let _ = tokio::time::timeout(grace, news.wait_for(|e| e.all_in)).await;
     let verdict = news.borrow().verdict();
@@ -388,12 +388,13 @@ async fn wait_for_end(
 
 /// Records run `spec` into `writer` (created first, so that a path that
 /// cannot be written fails before the run starts) until the run ends;
-/// `cancel` (Ctrl-C of a recorder started by hand) finishes the file at once.
+/// `cancel` (a signal to a recorder started by hand, whose name it gives)
+/// finishes the file at once.
 pub async fn run(
     session: Session,
     spec: Arc<RunSpec>,
     writer: RecordingWriter,
-    cancel: impl std::future::Future<Output = ()>,
+    cancel: impl std::future::Future<Output = String>,
 ) -> anyhow::Result<RecorderReport> {
     let run = spec.run.clone();
     let path = writer.path().to_path_buf();

@@ -74,6 +74,10 @@ pub enum RecordingError {
         path: String,
         reason: std::io::Error,
     },
+    /// The run was stopped early (`reason`); the recording is closed up to
+    /// there.
+    #[error("{reason}; recording closed: {path}")]
+    Stopped { path: String, reason: String },
     /// The MCAP layer failed.
     #[error("{path}: {reason}")]
     Mcap {

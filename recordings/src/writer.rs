@@ -193,16 +193,30 @@ impl<W: Write + Seek> RecordingWriter<W> {
 
 /// Runs `spec` with the inline engine into `writer`, message for message
 /// what a launched run's recorder writes: Start, each step's states and
-/// tick, Stop.
+/// tick, Stop. `stop()` is asked before every step: once it gives a reason,
+/// the recording ends there with an Error, is closed, and the reason is
+/// the error.
 pub fn record_inline<W: Write + Seek>(
     spec: &RunSpec,
     mut writer: RecordingWriter<W>,
+    stop: impl Fn() -> Option<String>,
 ) -> Result<Summary, RecordingError> {
     let steps = spec.scenario.steps();
     let start = codec::encode(&Control::Start { steps });
     writer.write(Channel::Control, 0, &start)?;
     let summary = engine::run_observed(&spec.scenario, &spec.roster, |k, states| {
         let time = spec.log_time(k);
+        if let Some(reason) = stop() {
+            let message = format!("{reason} at step {k}");
+            let error = codec::encode(&Control::Error {
+                message: message.clone(),
+            });
+            writer.write(Channel::Control, time, &error)?;
+            return Err(RecordingError::Stopped {
+                path: writer.path().display().to_string(),
+                reason: message,
+            });
+        }
         for (id, state) in (0..).zip(states) {
             let message = spec.state_message(id, k, *state);
             writer.write(Channel::State(id), time, &codec::encode(&message))?;
@@ -215,9 +229,19 @@ pub fn record_inline<W: Write + Seek>(
             writer.write(Channel::Clock, time, &codec::encode(&tick))?;
         }
         Ok::<(), RecordingError>(())
-    })?;
-    let stop = codec::encode(&Control::Stop);
-    writer.write(Channel::Control, spec.log_time(steps), &stop)?;
-    writer.finish()?;
-    Ok(summary)
+    });
+    match summary {
+        Ok(summary) => {
+            let stop = codec::encode(&Control::Stop);
+            writer.write(Channel::Control, spec.log_time(steps), &stop)?;
+            writer.finish()?;
+            Ok(summary)
+        }
+        Err(stopped @ RecordingError::Stopped { .. }) => {
+            writer.finish()?;
+            Err(stopped)
+        }
+        // Dropping the writer still closes the file.
+        Err(e) => Err(e),
+    }
 }

@@ -124,6 +124,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             crate::bad_input(format!("--hosting workers:{k} with {n} vehicles: {e}"))
         })?;
     }
+    crate::signals::install()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -136,9 +137,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         spec.clone(),
         &options,
         |step| progress.set(step),
-        async {
-            let _ = tokio::signal::ctrl_c().await;
-        },
+        crate::signals::stopped(),
     ));
     progress.finish();
     let outcome = outcome?;

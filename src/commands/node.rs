@@ -24,9 +24,10 @@ struct Common {
     /// Run id: the <run> of every key.
     #[arg(long)]
     run: String,
-    /// Zenoh mode: peer, client or router. The clock is a peer by default,
-    /// the other nodes clients (of the clock's or a router's endpoint, which
-    /// `--connect` names): peers do not pass on what other peers publish.
+    /// Zenoh mode: peer, client or router. By default the clock is a peer,
+    /// and the other nodes are clients of what they `--connect` to (the
+    /// clock's, the launcher's or a router's endpoint), or peers when they
+    /// only `--listen`: peers do not pass on what other peers publish.
     #[arg(long, value_parser = ["peer", "client", "router"])]
     mode: Option<String>,
     /// Seconds to wait for the clock to serve the run.
@@ -92,6 +93,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         | Node::Recorder { common, .. } => common,
     };
     super::launch::run_id(Some(&common.run), "")?;
+    crate::signals::install()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -119,10 +121,9 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                     spec.scenario.dt,
                     spec.roster.ring.vehicles,
                 );
-                let report = clock::run(&session, &spec, &options, |s| progress.set(s), async {
-                    let _ = tokio::signal::ctrl_c().await;
-                })
-                .await;
+                let stopped = crate::signals::stopped();
+                let report =
+                    clock::run(&session, &spec, &options, |s| progress.set(s), stopped).await;
                 progress.finish();
                 let report = report?;
                 output::rate(
@@ -135,22 +136,22 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             }
             Node::Vehicle { id, common } => {
                 let (session, spec) = join(&common, true).await?;
-                finish(vehicle::run(session, spec, id).await?)
+                let ended = until_stopped(&session, vehicle::run(session.clone(), spec, id));
+                finish(ended.await?)
             }
             Node::Worker { vehicles, common } => {
                 let ids = platoon_launch::parse_vehicles(&vehicles).map_err(crate::bad_input)?;
                 platoon_nodes::bus::check_vehicles_per_process(ids.len())
                     .map_err(|e| crate::bad_input(format!("--vehicles {vehicles}: {e}")))?;
                 let (session, spec) = join(&common, true).await?;
-                finish(worker::run(session, spec, ids).await?)
+                let ended = until_stopped(&session, worker::run(session.clone(), spec, ids));
+                finish(ended.await?)
             }
             Node::Recorder { out, common } => {
                 let (session, spec) = join(&common, false).await?;
                 let writer = platoon_recordings::RecordingWriter::create(&out, &spec)?;
-                let interrupted = async {
-                    let _ = tokio::signal::ctrl_c().await;
-                };
-                let report = recorder::run(session, spec, writer, interrupted).await?;
+                let stopped = crate::signals::stopped();
+                let report = recorder::run(session, spec, writer, stopped).await?;
                 eprintln!(
                     "recording: {} ({} messages)",
                     report.path.display(),
@@ -166,12 +167,20 @@ async fn join(
     common: &Common,
     hosts_vehicles: bool,
 ) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
-    let mode = common.mode.clone().unwrap_or_else(|| "client".into());
-    if mode == "client" && common.bus.connect.is_empty() && common.bus.zenoh_config.is_none() {
-        return Err(crate::bad_input(format!(
-            "a {mode} node needs --connect ENDPOINT: the endpoint the clock or the launcher \
-             listens on (`--listen`), or a Zenoh router's"
-        )));
+    // A client of what it connects to; a peer that others reach when it
+    // only listens.
+    let bus = &common.bus;
+    let mode = match &common.mode {
+        Some(mode) => mode.clone(),
+        None if bus.connect.is_empty() && !bus.listen.is_empty() => "peer".into(),
+        None => "client".into(),
+    };
+    if mode == "client" && bus.connect.is_empty() && bus.zenoh_config.is_none() {
+        return Err(crate::bad_input(
+            "a node started by hand needs --connect ENDPOINT (the endpoint the clock or the \
+             launcher listens on with --listen, or a Zenoh router's), or --listen ENDPOINT \
+             for others to connect to",
+        ));
     }
     let patience = super::launch::timeout("patience", common.patience)?;
     let bus = common.bus.options(Some(mode.clone()))?;
@@ -189,6 +198,20 @@ async fn join(
     )
     .await?;
     Ok((session, Arc::new(spec)))
+}
+
+/// Runs a node until its run ends or a signal comes; then the session is
+/// closed, so the node leaves the run at once (its token goes with it).
+async fn until_stopped(
+    session: &zenoh::Session,
+    node: impl std::future::Future<Output = anyhow::Result<Ended>>,
+) -> anyhow::Result<Ended> {
+    let ended = tokio::select! {
+        ended = node => ended,
+        why = crate::signals::stopped() => Ok(Ended::Aborted(format!("interrupted by {why}"))),
+    };
+    let _ = session.close().await;
+    ended
 }
 
 fn finish(ended: Ended) -> anyhow::Result<()> {

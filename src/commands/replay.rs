@@ -88,9 +88,8 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         .enable_all()
         .build()?;
     let bus = args.bus.options(None)?;
-    let cancel = async {
-        let _ = tokio::signal::ctrl_c().await;
-    };
+    crate::signals::install()?;
+    let cancel = crate::signals::stopped();
     if let Some(live) = &args.live {
         let ids = parse_ids(live)?;
         let s = &recorded.scenario;

@@ -35,7 +35,12 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     let started = Instant::now();
     let summary = match &args.record {
         None => engine::run(&spec.scenario),
-        Some(path) => record_inline(&spec, RecordingWriter::create(path, &spec)?)?,
+        Some(path) => {
+            crate::signals::install()?;
+            let writer = RecordingWriter::create(path, &spec)?;
+            let stop = || crate::signals::caught().map(|signal| format!("interrupted by {signal}"));
+            record_inline(&spec, writer, stop)?
+        }
     };
     output::rate(
         summary.steps,

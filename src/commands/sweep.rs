@@ -185,12 +185,17 @@ fn run(args: Args) -> anyhow::Result<()> {
     bar.set_style(indicatif::ProgressStyle::with_template(
         "{bar:30} {pos}/{len} runs  {per_sec}  eta {eta}  {msg}",
     )?);
+    crate::signals::install()?;
     let started = Instant::now();
     let (sender, receiver) = mpsc::channel::<(Vec<String>, u64)>();
     let vehicle_steps = std::thread::scope(|scope| -> anyhow::Result<u64> {
         scope.spawn(|| {
             pool.install(|| {
                 todo.par_iter().for_each_with(sender, |sender, row| {
+                    // After a signal the rows under way finish; no new one starts.
+                    if crate::signals::caught().is_some() {
+                        return;
+                    }
                     let summary = engine::run(&row.scenario);
                     let steps = (summary.steps + 1) * summary.vehicles as u64;
                     let mut record = scenario_values(&row.scenario);
@@ -210,6 +215,15 @@ fn run(args: Args) -> anyhow::Result<()> {
         Ok(total)
     })?;
     bar.finish_and_clear();
+    if let Some(signal) = crate::signals::caught() {
+        anyhow::bail!(
+            "interrupted by {signal} after {} of {} rows; {} holds them, and the same \
+             command goes on from there",
+            bar.position(),
+            todo.len(),
+            results.display()
+        );
+    }
     let seconds = started.elapsed().as_secs_f64();
     eprintln!(
         "{} runs in {seconds:.1} s: {:.1} M vehicle-steps/s on {} threads; results in {}",
