@@ -517,3 +517,34 @@ fn nodes_started_by_hand_in_any_order_end_cleanly_every_time() {
         assert!(states.values().all(|s| s.len() == 51), "try {attempt}");
     }
 }
+
+#[test]
+fn sizes_that_drive_memory_are_refused_before_anything_is_allocated() {
+    let started = Instant::now();
+    let output = platoon(&[
+        "node",
+        "worker",
+        "--vehicles",
+        "0-4294967295",
+        "--run",
+        "huge",
+        "--connect",
+        "tcp/127.0.0.1:9",
+    ]);
+    common::assert_bad_input(
+        &output,
+        "--vehicles `0-4294967295` is 4294967296 vehicles: at most 4095 in one process",
+    );
+    for (set, message) in [
+        ("ring_length=1e308", "at most 100000 vehicles"),
+        ("delay_steps=10000000", "a delay of at most K = 36000 steps"),
+        ("vehicles=200000", "at most 100000 vehicles"),
+    ] {
+        let output = platoon(&with_sets("run", &[set], &[]));
+        common::assert_bad_input(&output, message);
+        let output = platoon(&with_sets("launch", &[set], &["--no-record"]));
+        common::assert_bad_input(&output, message);
+    }
+    // Refused at once: nothing was allocated for them.
+    assert!(started.elapsed() < Duration::from_secs(10));
+}

@@ -355,3 +355,26 @@ fn output_into_a_closed_pipe_ends_quietly() {
     assert_eq!(output.status.code(), Some(0), "{}", stderr(&output));
     assert!(stderr(&output).is_empty(), "{}", stderr(&output));
 }
+
+#[test]
+fn a_record_longer_than_the_limit_is_refused_before_it_is_read() {
+    // An MCAP header record that claims 1 TiB.
+    let dir = tempfile::tempdir().unwrap();
+    let huge = dir.path().join("huge.mcap");
+    let mut bytes = b"\x89MCAP0\r\n".to_vec();
+    bytes.push(0x01);
+    bytes.extend_from_slice(&(1u64 << 40).to_le_bytes());
+    bytes.extend_from_slice(&[0; 64]);
+    std::fs::write(&huge, bytes).unwrap();
+    for command in ["info", "analyze", "export", "plot"] {
+        let mut args = vec![command, path_str(&huge)];
+        let out = dir.path().join("out");
+        match command {
+            "export" => args.extend(["--format", "csv", "--out", path_str(&out)]),
+            "plot" => args.extend(["--out", "x.png"]),
+            _ => {}
+        }
+        let output = platoon(&args);
+        assert_bad_input(&output, "length exceeds limit: `1099511627776`");
+    }
+}

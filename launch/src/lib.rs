@@ -324,19 +324,26 @@ fn end_with_parent(command: &mut Command) {
 #[cfg(not(target_os = "linux"))]
 fn end_with_parent(_: &mut Command) {}
 
-/// Parses a vehicle range `A-B` (inclusive) or a single id.
-pub fn parse_vehicles(text: &str) -> Result<Vec<u32>, BadInput> {
+/// Parses a vehicle range `A-B` (inclusive) or a single id, of at most
+/// `most` vehicles (checked before the ids are listed).
+pub fn parse_vehicles(text: &str, most: usize) -> Result<Vec<u32>, BadInput> {
     let parse = |s: &str| {
         s.trim()
             .parse::<u32>()
             .map_err(|_| BadInput(format!("`{s}` is not a vehicle id")))
     };
-    let ids = match text.split_once('-') {
-        Some((a, b)) => (parse(a)?..=parse(b)?).collect::<Vec<_>>(),
-        None => vec![parse(text)?],
+    let (first, last) = match text.split_once('-') {
+        Some((a, b)) => (parse(a)?, parse(b)?),
+        None => (parse(text)?, parse(text)?),
     };
-    if ids.is_empty() {
+    if last < first {
         return Err(BadInput(format!("empty vehicle range `{text}`")));
     }
-    Ok(ids)
+    let count = u64::from(last - first) + 1;
+    if count > most as u64 {
+        return Err(BadInput(format!(
+            "`{text}` is {count} vehicles: at most {most}"
+        )));
+    }
+    Ok((first..=last).collect())
 }

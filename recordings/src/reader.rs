@@ -12,6 +12,11 @@ use platoon_model::run::RunSpec;
 
 use crate::{Kind, RecordingError, FORMAT_VERSION};
 
+/// The longest record a reader takes (a chunk, the metadata), checked
+/// before its bytes are read: 64 MiB. This program's chunks hold about
+/// 1 MiB, and the roster of 100 000 vehicles is about 20 MB of JSON.
+pub const MAX_RECORD_BYTES: usize = 1 << 26;
+
 /// One recorded message.
 #[derive(Debug, Clone, PartialEq)]
 pub struct RecordedMessage {
@@ -74,7 +79,7 @@ impl RecordingReader {
             reader: LinearReader::new_with_options(
                 LinearReaderOptions::default()
                     .with_validate_chunk_crcs(true)
-                    .with_record_length_limit(1 << 30),
+                    .with_record_length_limit(MAX_RECORD_BYTES),
             ),
             state: State {
                 path: name.clone(),

@@ -140,9 +140,12 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                 finish(ended.await?)
             }
             Node::Worker { vehicles, common } => {
-                let ids = platoon_launch::parse_vehicles(&vehicles).map_err(crate::bad_input)?;
-                platoon_nodes::bus::check_vehicles_per_process(ids.len())
-                    .map_err(|e| crate::bad_input(format!("--vehicles {vehicles}: {e}")))?;
+                let most = platoon_nodes::bus::MAX_VEHICLES_PER_PROCESS;
+                let ids = platoon_launch::parse_vehicles(&vehicles, most).map_err(|e| {
+                    crate::bad_input(format!(
+                        "--vehicles {e} in one process (Zenoh's send queue)"
+                    ))
+                })?;
                 let (session, spec) = join(&common, true).await?;
                 let ended = until_stopped(&session, worker::run(session.clone(), spec, ids));
                 finish(ended.await?)

@@ -53,7 +53,7 @@ fn parse_ids(text: &str) -> anyhow::Result<Vec<u32>> {
     let mut ids = Vec::new();
     for part in text.split(',') {
         ids.extend(
-            platoon_launch::parse_vehicles(part)
+            platoon_launch::parse_vehicles(part, platoon_model::keys::MAX_VEHICLES as usize)
                 .map_err(|e| crate::bad_input(format!("--live {text}: {e:#}")))?,
         );
     }

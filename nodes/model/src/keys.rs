@@ -147,13 +147,29 @@ fn anything(_: &Scenario) -> Result<(), String> {
     Ok(())
 }
 
-/// N fits the ring: at least 2 vehicles, at most one per 5 m.
+/// The most vehicles a run may have: memory is O(N) before anything else
+/// (see the README's limits), and N is checked before anything is allocated.
+pub const MAX_VEHICLES: u32 = 100_000;
+
+/// The most states a V2V history may hold, N × (`delay_steps` + 1): 24
+/// bytes each, so at most 480 MB.
+pub const MAX_HISTORY: u64 = 20_000_000;
+
+/// The longest run (s): log times are nanoseconds in a `u64`.
+pub const MAX_DURATION: f64 = 1e9;
+
+/// N fits the ring: at least 2 vehicles, at most one per 5 m, and at most
+/// [`MAX_VEHICLES`].
 fn vehicles_fit(s: &Scenario) -> Result<(), String> {
     if !positive(s.ring_length) {
         return Ok(()); // `ring_length` reports itself.
     }
     let n = s.vehicle_count();
     require(n >= 2, "at least 2 vehicles on the ring")?;
+    require(
+        n <= MAX_VEHICLES,
+        format!("at most {MAX_VEHICLES} vehicles (this gives {n})"),
+    )?;
     require(
         n as f64 * VEHICLE_LENGTH <= s.ring_length,
         format!(
@@ -270,7 +286,10 @@ pub static KEYS: [Key; 20] = [
         read: |s, v| put(&mut s.duration, number(v)),
         show: |s| s.duration.to_string(),
         check: |s| {
-            require(positive(s.duration), "a duration > 0 (s)")?;
+            require(
+                positive(s.duration) && s.duration <= MAX_DURATION,
+                format!("a duration in (0, {MAX_DURATION:e}] (s)"),
+            )?;
             if !positive(s.dt) {
                 return Ok(()); // `dt` reports itself.
             }
@@ -337,7 +356,21 @@ pub static KEYS: [Key; 20] = [
         replay: Replay::Free,
         read: |s, v| put(&mut s.delay_steps, count(v).map(u64::from)),
         show: |s| s.delay_steps.to_string(),
-        check: anything,
+        check: |s| {
+            if !(positive(s.duration) && positive(s.dt)) {
+                return Ok(()); // `duration` and `dt` report themselves.
+            }
+            let n = u64::from(s.vehicle_count().min(MAX_VEHICLES));
+            require(
+                s.delay_steps <= s.steps()
+                    && n.saturating_mul(s.delay_steps.saturating_add(1)) <= MAX_HISTORY,
+                format!(
+                    "a delay of at most K = {} steps, and N x (delay_steps + 1) at most \
+                     {MAX_HISTORY} states of history (N = {n})",
+                    s.steps()
+                ),
+            )
+        },
     },
     Key {
         name: "loss",

@@ -377,6 +377,28 @@ mod tests {
         assert_eq!(rejected_key(&["lag=-0.3"]), "lag");
         assert_eq!(rejected_key(&["loss=1"]), "loss");
         assert_eq!(rejected_key(&["delay_steps=-1"]), "delay_steps");
+        // Sizes that drive memory are bounded before anything is allocated.
+        assert_eq!(rejected_key(&["ring_length=1e308"]), "density");
+        let message = with(&["ring_length=1e308"]).unwrap_err().to_string();
+        assert!(message.contains("at most 100000 vehicles"), "{message}");
+        assert_eq!(
+            rejected_key(&["ring_length=1e6", "vehicles=100001"]),
+            "vehicles"
+        );
+        assert!(with(&[
+            "ring_length=1e6",
+            "vehicles=100000",
+            "duration=1",
+            "warmup=0"
+        ])
+        .is_ok());
+        assert_eq!(rejected_key(&["delay_steps=36001"]), "delay_steps");
+        assert!(with(&["delay_steps=36000"]).is_ok());
+        assert_eq!(
+            rejected_key(&["ring_length=1e6", "vehicles=100000", "delay_steps=200"]),
+            "delay_steps"
+        );
+        assert_eq!(rejected_key(&["duration=1e10"]), "duration");
         assert_eq!(
             rejected_key(&["perturbation.duration=-1"]),
             "perturbation.duration"
