@@ -59,6 +59,9 @@ pub enum RecordingError {
         topic: String,
         schema: String,
     },
+    /// A record whose lengths do not fit in it.
+    #[error("{path}: malformed {detail}")]
+    Malformed { path: String, detail: String },
     /// The `platoon` metadata does not parse.
     #[error("{path}: malformed `platoon` metadata: {detail}")]
     BadMetadata { path: String, detail: String },

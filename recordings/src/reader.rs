@@ -138,6 +138,18 @@ impl RecordingReader {
                         self.done = true;
                         return Ok(None);
                     }
+                    // Only the records a recording's reader needs, and only
+                    // once their length prefixes fit: the mcap crate reserves
+                    // what a prefix claims before it reads (found by fuzzing).
+                    let Some(fields) = layout(opcode) else {
+                        continue;
+                    };
+                    if let Err(detail) = check_lengths(fields, data) {
+                        return Err(RecordingError::Malformed {
+                            path: state.path.clone(),
+                            detail: format!("record with opcode {opcode:#04x}: {detail}"),
+                        });
+                    }
                     let record =
                         parse_record(opcode, data).map_err(|source| RecordingError::Mcap {
                             path: state.path.clone(),
@@ -148,6 +160,84 @@ impl RecordingReader {
             }
         }
     }
+}
+
+/// A field of an MCAP record, as far as its length goes.
+#[derive(Clone, Copy)]
+enum Field {
+    Fixed(usize),
+    /// A `u32` length, then that many bytes (strings, byte arrays).
+    Prefixed32,
+    /// A `u64` length, then that many bytes.
+    Prefixed64,
+    /// A `u32` byte length, then pairs of [`Field::Prefixed32`] strings.
+    StringMap,
+    /// The rest of the record.
+    Rest,
+}
+
+/// The layout of each record a reader parses (the MCAP specification);
+/// None for the records it skips.
+fn layout(opcode: u8) -> Option<&'static [Field]> {
+    use Field::*;
+    Some(match opcode {
+        op::SCHEMA => &[Fixed(2), Prefixed32, Prefixed32, Prefixed32],
+        op::CHANNEL => &[Fixed(4), Prefixed32, Prefixed32, StringMap],
+        op::MESSAGE => &[Fixed(22), Rest],
+        op::METADATA => &[Prefixed32, StringMap],
+        op::ATTACHMENT => &[Fixed(16), Prefixed32, Prefixed32, Prefixed64, Fixed(4)],
+        _ => return None,
+    })
+}
+
+/// Checks that every length prefix of `data` fits in what follows it.
+fn check_lengths(fields: &[Field], data: &[u8]) -> Result<(), String> {
+    fn take(data: &mut &[u8], n: u64, what: &str) -> Result<(), String> {
+        match usize::try_from(n).ok().filter(|&n| n <= data.len()) {
+            Some(n) => {
+                *data = &data[n..];
+                Ok(())
+            }
+            None => Err(format!("{what} of {n} bytes with {} left", data.len())),
+        }
+    }
+    fn prefix(data: &mut &[u8], width: usize) -> Result<u64, String> {
+        if data.len() < width {
+            return Err(format!("a length field with {} bytes left", data.len()));
+        }
+        let mut bytes = [0u8; 8];
+        bytes[..width].copy_from_slice(&data[..width]);
+        *data = &data[width..];
+        Ok(u64::from_le_bytes(bytes))
+    }
+    let mut rest = data;
+    for field in fields {
+        match *field {
+            Field::Fixed(n) => take(&mut rest, n as u64, "a field")?,
+            Field::Prefixed32 => {
+                let n = prefix(&mut rest, 4)?;
+                take(&mut rest, n, "a string")?
+            }
+            Field::Prefixed64 => {
+                let n = prefix(&mut rest, 8)?;
+                take(&mut rest, n, "a byte array")?
+            }
+            Field::StringMap => {
+                let n = prefix(&mut rest, 4)?;
+                let mut map = rest;
+                take(&mut rest, n, "a map")?;
+                map = &map[..n as usize];
+                while !map.is_empty() {
+                    for _ in 0..2 {
+                        let n = prefix(&mut map, 4)?;
+                        take(&mut map, n, "a map entry")?;
+                    }
+                }
+            }
+            Field::Rest => rest = &[],
+        }
+    }
+    Ok(())
 }
 
 impl State {
