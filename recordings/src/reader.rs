@@ -8,7 +8,9 @@ use std::path::Path;
 use mcap::parse_record;
 use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use platoon_model::roster::Roster;
 use platoon_model::run::RunSpec;
+use platoon_model::scenario::Scenario;
 
 use crate::{Kind, RecordingError, FORMAT_VERSION};
 
@@ -325,12 +327,24 @@ impl State {
             }
         }
         let field = |key: &str| map.get(key).ok_or_else(|| bad(format!("no `{key}`")));
+        let scenario: Scenario =
+            serde_json::from_str(field("scenario")?).map_err(|e| bad(format!("scenario: {e}")))?;
+        let roster: Roster =
+            serde_json::from_str(field("roster")?).map_err(|e| bad(format!("roster: {e}")))?;
+        // Nothing is sized from the metadata before it is known to be a
+        // valid scenario and exactly the roster that scenario gives (the
+        // composition is deterministic): a forged or damaged roster is
+        // refused, not trusted.
+        scenario
+            .validate()
+            .map_err(|e| bad(format!("scenario: {e}")))?;
+        if roster != Roster::build(&scenario) {
+            return Err(bad("the roster is not the one its scenario gives".into()));
+        }
         Ok(RunSpec {
             run: field("run")?.clone(),
-            scenario: serde_json::from_str(field("scenario")?)
-                .map_err(|e| bad(format!("scenario: {e}")))?,
-            roster: serde_json::from_str(field("roster")?)
-                .map_err(|e| bad(format!("roster: {e}")))?,
+            scenario,
+            roster,
             launch_file: String::new(),
         })
     }
