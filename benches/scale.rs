@@ -71,6 +71,8 @@ fn sets(case: &Case) -> Vec<String> {
 /// (KiB, the largest of the process and the children it reaped).
 fn run_measured(command: &mut Command) -> (String, f64, i64) {
     let started = Instant::now();
+    // Reaped by wait4 below, which also gives its peak memory.
+    #[allow(clippy::zombie_processes)]
     let child = command
         .stdout(Stdio::null())
         .stderr(Stdio::piped())
