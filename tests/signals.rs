@@ -34,6 +34,26 @@ fn signal(child: &Child, name: &str) {
     assert!(status.success());
 }
 
+/// A launch of run `run` that would take hours (4 vehicles as processes,
+/// 20 otherwise).
+fn long_launch(hosting: &str, run: &str, recording: &[&str]) -> Child {
+    let vehicles = match hosting {
+        "processes" => "vehicles=4",
+        _ => "vehicles=20",
+    };
+    let mut args = vec![
+        "launch",
+        "launch/ring.toml",
+        "--hosting",
+        hosting,
+        "--run",
+        run,
+    ];
+    args.extend_from_slice(recording);
+    args.extend(["--set", "duration=360000", "--set", vehicles]);
+    spawn(&args)
+}
+
 /// Waits for the child, at most `limit`.
 fn wait(mut child: Child, limit: Duration) -> Output {
     let started = Instant::now();
@@ -90,25 +110,7 @@ fn every_signal_stops_a_launch_cleanly_in_every_hosting() {
         for (name, number) in SIGNALS {
             let run = format!("signal-{}-{name}", hosting.replace(':', ""));
             let recording = dir.path().join(format!("{run}.mcap"));
-            let vehicles = if hosting == "processes" {
-                "vehicles=4"
-            } else {
-                "vehicles=20"
-            };
-            let child = spawn(&[
-                "launch",
-                "launch/ring.toml",
-                "--hosting",
-                hosting,
-                "--run",
-                &run,
-                "--record",
-                path_str(&recording),
-                "--set",
-                "duration=360000",
-                "--set",
-                vehicles,
-            ]);
+            let child = long_launch(hosting, &run, &["--record", path_str(&recording)]);
             std::thread::sleep(Duration::from_millis(2500));
             signal(&child, name);
             let output = wait(child, Duration::from_secs(20));
@@ -129,21 +131,9 @@ fn every_signal_stops_a_launch_cleanly_in_every_hosting() {
 
 #[test]
 fn no_child_outlives_a_killed_launcher() {
-    for (hosting, vehicles) in [("workers:2", "vehicles=20"), ("processes", "vehicles=4")] {
+    for hosting in ["workers:2", "processes"] {
         let run = format!("sigkill-{}", hosting.replace(':', ""));
-        let child = spawn(&[
-            "launch",
-            "launch/ring.toml",
-            "--hosting",
-            hosting,
-            "--run",
-            &run,
-            "--no-record",
-            "--set",
-            "duration=360000",
-            "--set",
-            vehicles,
-        ]);
+        let child = long_launch(hosting, &run, &["--no-record"]);
         std::thread::sleep(Duration::from_millis(2500));
         assert!(processes_of(&run).len() > 1, "the children run");
         signal(&child, "KILL");
