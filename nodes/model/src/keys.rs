@@ -5,7 +5,7 @@
 //! in a sweep's results, whether a selective replay may change it, the
 //! list in "unknown key" errors, and the table in the README (a test checks
 //! that the README shows [`markdown_table`]). Adding a key is adding its
-//! field to [`Scenario`] and its entry here.
+//! field (with its default) to [`Scenario`] and its entry here.
 
 use crate::scenario::Scenario;
 use crate::strategy::{Strategy, STRATEGIES};
