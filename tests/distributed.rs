@@ -313,7 +313,9 @@ fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
             "platoon/garbage-test/clock",
             "platoon/garbage-test/ready",
         ] {
-            session.put(key, vec![1u8, 2, 3]).await.unwrap();
+            for _ in 0..GARBAGE {
+                session.put(key, vec![1u8, 2, 3]).await.unwrap();
+            }
         }
         session.close().await.unwrap();
     });
@@ -324,7 +326,19 @@ fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
         "{}",
         stderr(&output)
     );
+    // Logged at the 1st, 2nd, 4th, ... of each kind per node: at most 8
+    // lines for each (node, kind) that saw the garbage (the clock: states
+    // and ready; 20 vehicles: ticks; vehicle 3's readers: states), instead
+    // of a line per message and node.
+    let lines = stderr(&output)
+        .lines()
+        .filter(|l| l.contains("ignored malformed"))
+        .count();
+    assert!((1..=8 * 26).contains(&lines), "{lines} log lines");
 }
+
+/// Copies of each malformed message the test above sends.
+const GARBAGE: usize = 200;
 
 #[test]
 fn a_bad_zenoh_runtime_variable_is_bad_input_not_a_panic() {
@@ -547,4 +561,83 @@ fn sizes_that_drive_memory_are_refused_before_anything_is_allocated() {
     }
     // Refused at once: nothing was allocated for them.
     assert!(started.elapsed() < Duration::from_secs(10));
+}
+
+#[test]
+fn a_rogue_answer_on_the_roster_key_does_not_stop_a_node() {
+    // Another program answers roster queries with garbage, before the clock
+    // is even there; a recorder started by hand takes the clock's answer.
+    let endpoint = free_endpoint();
+    let run = "rogue-roster";
+    let launch_file = Path::new(env!("CARGO_MANIFEST_DIR")).join("launch/ring.toml");
+    let clock = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(["node", "clock", path_str(&launch_file), "--recorder"])
+        .args(["--run", run, "--listen", &endpoint])
+        .args([
+            "--set",
+            "duration=5",
+            "--set",
+            "warmup=0",
+            "--set",
+            "vehicles=3",
+        ])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let rogue = runtime.block_on(async {
+        let mut config = zenoh::Config::default();
+        config.insert_json5("mode", "\"client\"").unwrap();
+        config
+            .insert_json5("connect/endpoints", &format!("[\"{endpoint}\"]"))
+            .unwrap();
+        config.insert_json5("connect/timeout_ms", "10000").unwrap();
+        let session = zenoh::open(config).await.unwrap();
+        let key = platoon_messages::topics::roster(run);
+        let queryable = session
+            .declare_queryable(key.clone())
+            .callback(move |query| {
+                use zenoh::Wait;
+                let _ = query.reply(key.clone(), vec![0xde, 0xad]).wait();
+            })
+            .await
+            .unwrap();
+        (session, queryable)
+    });
+    let dir = temp();
+    let recording = dir.path().join("rogue.mcap");
+    let worker = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args([
+            "node",
+            "worker",
+            "--vehicles",
+            "0-2",
+            "--run",
+            run,
+            "--connect",
+            &endpoint,
+        ])
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let recorder = platoon(&[
+        "node",
+        "recorder",
+        "--run",
+        run,
+        "--connect",
+        &endpoint,
+        "--out",
+        path_str(&recording),
+    ]);
+    assert!(recorder.status.success(), "{}", stderr(&recorder));
+    let (clock, worker) = (
+        clock.wait_with_output().unwrap(),
+        worker.wait_with_output().unwrap(),
+    );
+    assert!(clock.status.success(), "{}", stderr(&clock));
+    assert!(worker.status.success(), "{}", stderr(&worker));
+    assert_eq!(state_payloads(&recording).len(), 3);
+    drop(rogue);
 }

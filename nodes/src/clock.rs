@@ -20,7 +20,7 @@ use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
 use crate::bus::{forward, lockstep_publisher, on_departure, zerr};
-use crate::{vehicle_node, RECORDER_NODE};
+use crate::{vehicle_node, Malformed, RECORDER_NODE};
 
 /// How patient the clock is.
 #[derive(Debug, Clone)]
@@ -60,7 +60,7 @@ enum Event {
     State(VehicleState),
     Ready(String),
     Left(String),
-    Malformed(String),
+    Malformed { key: String, what: String },
 }
 
 /// Runs the clock of `spec` on `session`. `progress` is told every finished
@@ -92,7 +92,7 @@ pub async fn run(
         control: lockstep_publisher(session, topics::control(run)).await?,
         lockstep: Lockstep::new(n),
         metrics: Metrics::new(spec.roster.ring(), spec.scenario.warmup),
-        malformed: 0,
+        malformed: Malformed::default(),
     };
     tokio::pin!(cancel);
     let outcome = clock.steps(&mut progress, &mut cancel).await;
@@ -113,7 +113,10 @@ async fn listen(
         |key, payload| {
             Some(match codec::decode::<VehicleState>(payload) {
                 Ok(state) => Event::State(state),
-                Err(e) => Event::Malformed(format!("{key}: {e}")),
+                Err(e) => Event::Malformed {
+                    key: key.to_string(),
+                    what: e.to_string(),
+                },
             })
         },
     )
@@ -125,7 +128,10 @@ async fn listen(
         |key, payload| {
             Some(match codec::decode::<Ready>(payload) {
                 Ok(ready) => Event::Ready(ready.node),
-                Err(e) => Event::Malformed(format!("{key}: {e}")),
+                Err(e) => Event::Malformed {
+                    key: key.to_string(),
+                    what: e.to_string(),
+                },
             })
         },
     )
@@ -148,7 +154,7 @@ struct Clock<'a> {
     control: Publisher<'static>,
     lockstep: Lockstep,
     metrics: Metrics,
-    malformed: u64,
+    malformed: Malformed,
 }
 
 impl Clock<'_> {
@@ -208,7 +214,7 @@ impl Clock<'_> {
                         expected.remove(&node);
                     }
                     Some(Event::Left(_)) => {}
-                    Some(Event::Malformed(what)) => self.malformed(&what),
+                    Some(Event::Malformed { key, what }) => self.malformed.note("the clock", &key, &what),
                     None => bail!("the session closed"),
                 }
             }
@@ -252,7 +258,9 @@ impl Clock<'_> {
                     bail!("{} left the run at step {next}", node.replace('/', " "))
                 }
                 Ok(Some(Event::Ready(_) | Event::Left(_))) => {}
-                Ok(Some(Event::Malformed(what))) => self.malformed(&what),
+                Ok(Some(Event::Malformed { key, what })) => {
+                    self.malformed.note("the clock", &key, &what)
+                }
                 Ok(None) => bail!("the session closed"),
             }
         }
@@ -267,11 +275,6 @@ impl Clock<'_> {
         publisher.put(codec::encode(message)).await.map_err(zerr)
     }
 
-    fn malformed(&mut self, what: &str) {
-        self.malformed += 1;
-        tracing::warn!("ignored a malformed message: {what}");
-    }
-
     /// Stop and the report after the last step; Error to every node after
     /// a failure.
     async fn finish(self, outcome: anyhow::Result<Instant>) -> anyhow::Result<ClockReport> {
@@ -282,7 +285,7 @@ impl Clock<'_> {
                 Ok(ClockReport {
                     summary: Summary::new(&self.spec.scenario, &self.spec.roster, per_vehicle),
                     elapsed: started.elapsed(),
-                    malformed: self.malformed,
+                    malformed: self.malformed.total(),
                     per_vehicle: per_vehicle.to_vec(),
                 })
             }

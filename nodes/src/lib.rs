@@ -41,3 +41,29 @@ pub(crate) fn vehicle_node(id: u32) -> String {
 
 /// The recorder's node name.
 pub(crate) const RECORDER_NODE: &str = "recorder";
+
+/// The malformed messages a node ignored, by kind (the topic's last part:
+/// `state`, `clock`, `control`, `ready`). Each kind is logged at its 1st,
+/// 2nd, 4th, 8th, ... message, so a flood costs a few lines, not one per
+/// message; the total goes into the node's report.
+#[derive(Debug, Default)]
+pub(crate) struct Malformed {
+    counts: std::collections::BTreeMap<String, u64>,
+}
+
+impl Malformed {
+    /// Notes one malformed message of `key` for `node`.
+    pub(crate) fn note(&mut self, node: &str, key: &str, what: &dyn std::fmt::Display) {
+        let kind = key.rsplit('/').next().unwrap_or(key);
+        let count = self.counts.entry(kind.to_string()).or_insert(0);
+        *count += 1;
+        if count.is_power_of_two() {
+            tracing::warn!("{node} ignored malformed {kind} messages ({count} so far): {what}");
+        }
+    }
+
+    /// Every malformed message noted.
+    pub(crate) fn total(&self) -> u64 {
+        self.counts.values().sum()
+    }
+}

@@ -27,7 +27,7 @@ use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
 use crate::vehicle::Ended;
-use crate::RECORDER_NODE;
+use crate::{Malformed, RECORDER_NODE};
 
 /// What the recorder wrote.
 #[derive(Debug, Clone)]
@@ -126,7 +126,7 @@ struct Recorder {
     started: usize,
     finished: usize,
     current_step: u64,
-    malformed: u64,
+    malformed: Malformed,
     batch: Batch,
     /// Where batches go; taken when the recording is finished.
     to_writer: Option<std_mpsc::Sender<Batch>>,
@@ -159,7 +159,7 @@ impl Recorder {
             started: 0,
             finished: 0,
             current_step: 0,
-            malformed: 0,
+            malformed: Malformed::default(),
             batch: Batch::default(),
             to_writer: Some(to_writer),
             spare,
@@ -188,7 +188,7 @@ impl Recorder {
         match self.channel(key) {
             Some(Channel::Control) => match codec::decode::<Control>(payload) {
                 Ok(control) => return self.control(control, payload),
-                Err(e) => self.malformed(format!("control message: {e}")),
+                Err(e) => self.malformed.note("the recorder", key, &e),
             },
             Some(Channel::Clock) => match codec::decode::<Tick>(payload) {
                 Ok(tick) => {
@@ -196,13 +196,16 @@ impl Recorder {
                     self.batch.push(Channel::Clock, log_time, payload);
                     self.hand_over();
                 }
-                Err(e) => self.malformed(format!("tick: {e}")),
+                Err(e) => self.malformed.note("the recorder", key, &e),
             },
             Some(Channel::State(id)) => match codec::decode::<VehicleState>(payload) {
                 Ok(state) if state.id == id && (id as usize) < self.vehicles() => {
                     return self.state(state, payload)
                 }
-                Ok(_) | Err(_) => self.malformed(format!("state of vehicle {id}")),
+                Ok(_) | Err(_) => {
+                    let what = format!("not a state of vehicle {id}");
+                    self.malformed.note("the recorder", key, &what)
+                }
             },
             None => {}
         }
@@ -270,14 +273,6 @@ impl Recorder {
             all_in: self.finished == self.vehicles(),
             ..Ending::default()
         }
-    }
-
-    fn malformed(&mut self, what: String) {
-        self.malformed += 1;
-        tracing::warn!(
-            malformed = self.malformed,
-            "recorder ignored a malformed {what}"
-        );
     }
 
     /// Sends what has gathered to the writer thread.
@@ -445,7 +440,7 @@ pub async fn run(
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner());
         recorder.finish();
-        recorder.malformed
+        recorder.malformed.total()
     };
     let messages = tokio::task::spawn_blocking(move || writer_thread.join())
         .await
@@ -523,11 +518,11 @@ mod tests {
             (Channel::Clock, &tick),
         ];
         assert_eq!(written, expected);
-        assert_eq!(r.malformed, 0);
+        assert_eq!(r.malformed.total(), 0);
         // Garbage and a state on the wrong vehicle's key are counted, not recorded.
         r.handle(&topics::clock("r"), &[1, 2, 3]);
         r.handle(&zero[0].0, &zero[1].1);
-        assert_eq!(r.malformed, 2);
+        assert_eq!(r.malformed.total(), 2);
         r.finish();
         assert!(batches.try_recv().is_err());
     }

@@ -3,9 +3,10 @@
 
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use platoon_messages::{codec, topics};
 use platoon_model::run::RunSpec;
+use zenoh::query::ConsolidationMode;
 use zenoh::Session;
 
 use crate::bus::zerr;
@@ -30,25 +31,49 @@ pub async fn serve(
         .map_err(zerr)
 }
 
-/// Fetches the spec of `run`, asking again until it is served or `patience` ends.
+/// Fetches the spec of `run`, asking again until it is served or `patience`
+/// ends. Every answer is heard (no consolidation): the first valid spec of
+/// this run is taken, and a malformed or foreign answer (another program
+/// on the key) is counted and logged once, never fatal.
 pub async fn fetch(session: &Session, run: &str, patience: Duration) -> anyhow::Result<RunSpec> {
     let started = Instant::now();
     let key = topics::roster(run);
+    let mut ignored = 0u64;
     loop {
         let replies = session
             .get(key.clone())
+            .consolidation(ConsolidationMode::None)
             .timeout(Duration::from_millis(500))
             .await
             .map_err(zerr)?;
         while let Ok(reply) = replies.recv_async().await {
-            if let Ok(sample) = reply.result() {
-                let spec: RunSpec = codec::decode(&sample.payload().to_bytes())
-                    .with_context(|| format!("the roster of run {run} on {key}"))?;
-                return Ok(spec);
+            let Ok(sample) = reply.result() else {
+                continue;
+            };
+            let answer = codec::decode::<RunSpec>(&sample.payload().to_bytes())
+                .map_err(|e| e.to_string())
+                .and_then(|spec| match spec.run == run {
+                    true => spec.check().map(|()| spec),
+                    false => Err(format!("the spec of run {}", spec.run)),
+                });
+            match answer {
+                Ok(spec) => return Ok(spec),
+                Err(why) => {
+                    ignored += 1;
+                    if ignored == 1 {
+                        tracing::warn!(
+                            "ignored an answer on {key} that is no spec of run {run}: {why}"
+                        );
+                    }
+                }
             }
         }
         if started.elapsed() > patience {
-            bail!("no clock serves run {run} (nothing answered on {key} for {patience:?})");
+            let besides = match ignored {
+                0 => String::new(),
+                n => format!("; {n} malformed answers were ignored"),
+            };
+            bail!("no clock serves run {run} (no valid answer on {key} for {patience:?}{besides})");
         }
         tokio::time::sleep(Duration::from_millis(100)).await;
     }

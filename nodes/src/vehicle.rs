@@ -30,7 +30,7 @@ use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
 use crate::neighbours::Neighbours;
-use crate::vehicle_node;
+use crate::{vehicle_node, Malformed};
 
 /// How a node's run ended.
 #[derive(Debug, Clone, PartialEq)]
@@ -47,7 +47,7 @@ enum Event {
     Tick(Tick),
     Control(Control),
     ClockLeft,
-    Malformed(String),
+    Malformed { key: String, what: String },
 }
 
 fn decode_event(key: &str, payload: &[u8]) -> Event {
@@ -58,7 +58,10 @@ fn decode_event(key: &str, payload: &[u8]) -> Event {
     } else {
         codec::decode(payload).map(Event::Control)
     };
-    decoded.unwrap_or_else(|e| Event::Malformed(format!("{key}: {e}")))
+    decoded.unwrap_or_else(|e| Event::Malformed {
+        key: key.to_string(),
+        what: e.to_string(),
+    })
 }
 
 /// What the vehicle answers to one event.
@@ -84,7 +87,7 @@ struct Vehicle {
     tick: Option<u64>,
     neighbours: Neighbours,
     received: Received,
-    malformed: u64,
+    malformed: Malformed,
 }
 
 impl Vehicle {
@@ -108,7 +111,7 @@ impl Vehicle {
             tick: None,
             neighbours: Neighbours::new(entry.reads.clone(), depth),
             received: rule.received(&entry, &initial),
-            malformed: 0,
+            malformed: Malformed::default(),
             rule,
             ring,
             spec,
@@ -141,13 +144,9 @@ impl Vehicle {
                     "the clock left the run at step {step}"
                 )))
             }
-            Event::Malformed(what) => {
-                self.malformed += 1;
-                tracing::warn!(
-                    vehicle = self.id,
-                    malformed = self.malformed,
-                    "ignored a malformed message: {what}"
-                );
+            Event::Malformed { key, what } => {
+                self.malformed
+                    .note(&format!("vehicle {}", self.id), &key, &what)
             }
         }
         if self.tick == Some(self.step) && self.neighbours.complete(self.step) {
@@ -331,7 +330,7 @@ mod tests {
             v.handle(decode_event("platoon/t/clock", &[1, 2])),
             Answer::default()
         );
-        assert_eq!(v.malformed, 1);
+        assert_eq!(v.malformed.total(), 1);
         let left = v.handle(Event::ClockLeft);
         assert_eq!(
             left.ended,

@@ -331,22 +331,15 @@ impl State {
             serde_json::from_str(field("scenario")?).map_err(|e| bad(format!("scenario: {e}")))?;
         let roster: Roster =
             serde_json::from_str(field("roster")?).map_err(|e| bad(format!("roster: {e}")))?;
-        // Nothing is sized from the metadata before it is known to be a
-        // valid scenario and exactly the roster that scenario gives (the
-        // composition is deterministic): a forged or damaged roster is
-        // refused, not trusted.
-        scenario
-            .validate()
-            .map_err(|e| bad(format!("scenario: {e}")))?;
-        if roster != Roster::build(&scenario) {
-            return Err(bad("the roster is not the one its scenario gives".into()));
-        }
-        Ok(RunSpec {
+        let spec = RunSpec {
             run: field("run")?.clone(),
             scenario,
             roster,
             launch_file: String::new(),
-        })
+        };
+        // Nothing is sized from the metadata before it is checked.
+        spec.check().map_err(bad)?;
+        Ok(spec)
     }
 
     fn classify(&self, error: mcap::McapError) -> RecordingError {

@@ -39,6 +39,20 @@ impl RunSpec {
         }
     }
 
+    /// Whether a spec that came from outside (a recording's metadata, a
+    /// roster query's answer) can be trusted: its scenario is valid and its
+    /// roster is exactly the one that scenario gives (the composition is
+    /// deterministic), so nothing is sized from a forged or damaged roster.
+    pub fn check(&self) -> Result<(), String> {
+        self.scenario
+            .validate()
+            .map_err(|e| format!("scenario: {e}"))?;
+        if self.roster != Roster::build(&self.scenario) {
+            return Err("the roster is not the one its scenario gives".into());
+        }
+        Ok(())
+    }
+
     /// The message vehicle `id` publishes for its state at `step`.
     pub fn state_message(&self, id: u32, step: u64, state: Kinematics) -> VehicleState {
         VehicleState {
