@@ -126,3 +126,34 @@ fn selective_replay_without_overrides_reproduces_the_recording() {
     assert_eq!(output.status.code(), Some(2));
     assert!(stderr(&output).contains("--live 60: the recording's vehicle ids are below 10"));
 }
+
+#[test]
+fn a_cut_recording_is_replayed_up_to_the_cut_and_a_damaged_one_is_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = dir.path().join("original.mcap");
+    json(&platoon(&with_sets(
+        "run",
+        &SETS,
+        &["--record", s(&original)],
+    )));
+    let bytes = std::fs::read(&original).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
+    let output = platoon(&["replay", s(&cut), "--rate", "0", "--wait", "0"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("truncated after"),
+        "{}",
+        stderr(&output)
+    );
+    // A byte of a compressed chunk changed: its CRC no longer matches.
+    let mut damaged = bytes.clone();
+    let middle = damaged.len() / 2;
+    damaged[middle] ^= 0xff;
+    let bad = dir.path().join("damaged.mcap");
+    std::fs::write(&bad, damaged).unwrap();
+    let output = platoon(&["replay", s(&bad), "--rate", "0", "--wait", "0"]);
+    assert_eq!(output.status.code(), Some(2), "{}", stderr(&output));
+    let info = platoon(&["info", s(&bad)]);
+    assert_eq!(info.status.code(), Some(2), "{}", stderr(&info));
+}

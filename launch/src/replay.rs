@@ -16,7 +16,7 @@ use platoon_nodes::bus::{lockstep_publisher, zerr, BusOptions};
 use platoon_nodes::clock::ClockOptions;
 use platoon_nodes::{playback, recorder, spec, vehicle};
 use platoon_recordings::steps::Steps;
-use platoon_recordings::RecordingReader;
+use platoon_recordings::{RecordedMessage, RecordingError, RecordingReader};
 use tokio::sync::mpsc;
 use zenoh::key_expr::KeyExpr;
 use zenoh::Session;
@@ -54,17 +54,15 @@ pub struct ReplayReport {
 }
 
 /// Reads a recording's messages on a blocking thread into a bounded channel.
-fn read_messages(
-    path: PathBuf,
-) -> mpsc::Receiver<anyhow::Result<platoon_recordings::RecordedMessage>> {
+fn read_messages(path: PathBuf) -> mpsc::Receiver<Result<RecordedMessage, RecordingError>> {
     let (sender, receiver) = mpsc::channel(1024);
     tokio::task::spawn_blocking(move || {
         let mut reader = match RecordingReader::open(&path) {
             Ok(r) => r,
-            Err(e) => return drop(sender.blocking_send(Err(e.into()))),
+            Err(e) => return drop(sender.blocking_send(Err(e))),
         };
         for message in &mut reader {
-            if sender.blocking_send(message.map_err(Into::into)).is_err() {
+            if sender.blocking_send(message).is_err() {
                 return;
             }
         }
@@ -109,7 +107,15 @@ pub async fn replay(
                 biased;
                 _ = &mut cancel => break 'passes,
                 message = source.recv() => match message {
-                    Some(message) => message?,
+                    Some(Ok(message)) => message,
+                    // As `info` and `analyze` do: what the file holds up to
+                    // the cut is played, with a warning.
+                    Some(Err(e @ RecordingError::Truncated { .. })) => {
+                        tracing::warn!("{e}; played up to there");
+                        break;
+                    }
+                    // A damaged file is bad input, as for the other readers.
+                    Some(Err(e)) => bail!(BadInput(e.to_string())),
                     None => break,
                 },
             };
