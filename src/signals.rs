@@ -3,8 +3,10 @@
 //! the loops), closes its recording, tells its children to stop, reaps
 //! them, and exits with 128 + the signal's number (130, 143, 129). Batch
 //! systems, `timeout`, systemd and container runtimes send SIGTERM; a
-//! terminal sends SIGINT; a closed terminal SIGHUP. A second signal ends the
-//! program at once, for a user who does not want to wait.
+//! terminal sends SIGINT; a closed terminal SIGHUP. A second signal, more
+//! than a second after the first, ends the program at once, for a user who
+//! does not want to wait (a copy within the second, as `timeout` and
+//! terminals send to a process and its group, is the same request).
 
 use std::sync::atomic::{AtomicI32, Ordering};
 use std::sync::OnceLock;
