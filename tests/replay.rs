@@ -14,15 +14,35 @@ fn s(path: &std::path::Path) -> &str {
     path.to_str().unwrap()
 }
 
-#[test]
-fn recording_a_replay_gives_back_the_same_payloads() {
-    let dir = tempfile::tempdir().unwrap();
-    let original = dir.path().join("original.mcap");
+/// `dir/original.mcap`: the inline run of [`SETS`].
+fn recorded(dir: &std::path::Path) -> std::path::PathBuf {
+    let original = dir.join("original.mcap");
     json(&platoon(&with_sets(
         "run",
         &SETS,
         &["--record", s(&original)],
     )));
+    original
+}
+
+/// The offset of the last byte of the first chunk record: compressed data,
+/// so changing it breaks the chunk's decompression or its CRC.
+fn inside_first_chunk(bytes: &[u8]) -> usize {
+    let mut at = 8; // the magic
+    loop {
+        let opcode = bytes[at];
+        let len = u64::from_le_bytes(bytes[at + 1..at + 9].try_into().unwrap()) as usize;
+        if opcode == 0x06 {
+            return at + 9 + len - 1;
+        }
+        at += 9 + len;
+    }
+}
+
+#[test]
+fn recording_a_replay_gives_back_the_same_payloads() {
+    let dir = tempfile::tempdir().unwrap();
+    let original = recorded(dir.path());
     let endpoint = free_endpoint();
     let copy = dir.path().join("copy.mcap");
     let recorder = Command::new(env!("CARGO_BIN_EXE_platoon"))
@@ -130,12 +150,7 @@ fn selective_replay_without_overrides_reproduces_the_recording() {
 #[test]
 fn a_cut_recording_is_replayed_up_to_the_cut_and_a_damaged_one_is_bad_input() {
     let dir = tempfile::tempdir().unwrap();
-    let original = dir.path().join("original.mcap");
-    json(&platoon(&with_sets(
-        "run",
-        &SETS,
-        &["--record", s(&original)],
-    )));
+    let original = recorded(dir.path());
     let bytes = std::fs::read(&original).unwrap();
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() * 2 / 3]).unwrap();
@@ -146,10 +161,9 @@ fn a_cut_recording_is_replayed_up_to_the_cut_and_a_damaged_one_is_bad_input() {
         "{}",
         stderr(&output)
     );
-    // A byte of a compressed chunk changed: its CRC no longer matches.
+    // A byte of a compressed chunk changed.
     let mut damaged = bytes.clone();
-    let middle = damaged.len() / 2;
-    damaged[middle] ^= 0xff;
+    damaged[inside_first_chunk(&bytes)] ^= 0xff;
     let bad = dir.path().join("damaged.mcap");
     std::fs::write(&bad, damaged).unwrap();
     let output = platoon(&["replay", s(&bad), "--rate", "0", "--wait", "0"]);
