@@ -515,7 +515,13 @@ fn nodes_started_by_hand_in_any_order_end_cleanly_every_time() {
             worker.wait_with_output().unwrap(),
             recorder.wait_with_output().unwrap(),
         );
-        assert!(clock.status.success(), "try {attempt}: {}", stderr(&clock));
+        assert!(
+            clock.status.success(),
+            "try {attempt}: {:?} {} {}",
+            clock.status,
+            stderr(&clock),
+            String::from_utf8_lossy(&clock.stdout)
+        );
         assert!(
             worker.status.success(),
             "try {attempt}: {}",
@@ -528,7 +534,8 @@ fn nodes_started_by_hand_in_any_order_end_cleanly_every_time() {
         );
         let states = state_payloads(&recording);
         assert_eq!(states.len(), 6);
-        assert!(states.values().all(|s| s.len() == 51), "try {attempt}");
+        let lengths: Vec<usize> = states.values().map(Vec::len).collect();
+        assert_eq!(lengths, [51; 6], "try {attempt}: {}", stderr(&recorder));
     }
 }
 

@@ -93,6 +93,7 @@ pub async fn run(
         lockstep: Lockstep::new(n),
         metrics: Metrics::new(spec.roster.ring(), spec.scenario.warmup),
         malformed: Malformed::default(),
+        recorder_left: false,
     };
     tokio::pin!(cancel);
     let outcome = clock.steps(&mut progress, &mut cancel).await;
@@ -155,6 +156,8 @@ struct Clock<'a> {
     lockstep: Lockstep,
     metrics: Metrics,
     malformed: Malformed,
+    /// The recorder's token vanished.
+    recorder_left: bool,
 }
 
 impl Clock<'_> {
@@ -213,7 +216,7 @@ impl Clock<'_> {
                     Some(Event::Ready(node)) => {
                         expected.remove(&node);
                     }
-                    Some(Event::Left(_)) => {}
+                    Some(Event::Left(node)) => self.recorder_left |= node == RECORDER_NODE,
                     Some(Event::Malformed { key, what }) => self.malformed.note("the clock", &key, &what),
                     None => bail!("the session closed"),
                 }
@@ -255,9 +258,11 @@ impl Clock<'_> {
                     if node.starts_with("vehicle/")
                         || (node == RECORDER_NODE && self.options.expect_recorder) =>
                 {
+                    self.recorder_left |= node == RECORDER_NODE;
                     bail!("{} left the run at step {next}", node.replace('/', " "))
                 }
-                Ok(Some(Event::Ready(_) | Event::Left(_))) => {}
+                Ok(Some(Event::Left(node))) => self.recorder_left |= node == RECORDER_NODE,
+                Ok(Some(Event::Ready(_))) => {}
                 Ok(Some(Event::Malformed { key, what })) => {
                     self.malformed.note("the clock", &key, &what)
                 }
@@ -277,10 +282,11 @@ impl Clock<'_> {
 
     /// Stop and the report after the last step; Error to every node after
     /// a failure.
-    async fn finish(self, outcome: anyhow::Result<Instant>) -> anyhow::Result<ClockReport> {
+    async fn finish(mut self, outcome: anyhow::Result<Instant>) -> anyhow::Result<ClockReport> {
         match outcome {
             Ok(started) => {
                 self.publish(&self.control, &Control::Stop).await?;
+                self.see_the_recorder_off().await;
                 let per_vehicle = self.metrics.per_vehicle();
                 Ok(ClockReport {
                     summary: Summary::new(&self.spec.scenario, &self.spec.roster, per_vehicle),
@@ -294,11 +300,36 @@ impl Clock<'_> {
                 let _ = self
                     .publish(&self.control, &Control::Error { message })
                     .await;
+                self.see_the_recorder_off().await;
                 Err(error)
             }
         }
     }
+
+    /// Waits, at most [`FAREWELL`], for the recorder the run waited for to
+    /// leave. Nodes started by hand connect to the clock, so it may be what
+    /// routes the last states to the recorder: closing at once could drop
+    /// them while Stop, published on another thread, got through.
+    async fn see_the_recorder_off(&mut self) {
+        if !self.options.expect_recorder || self.recorder_left {
+            return;
+        }
+        let left = async {
+            while let Some(event) = self.inbox.recv().await {
+                if matches!(event, Event::Left(node) if node == RECORDER_NODE) {
+                    return;
+                }
+            }
+        };
+        if tokio::time::timeout(FAREWELL, left).await.is_err() {
+            tracing::warn!("the recorder did not leave within {FAREWELL:?} of the end");
+        }
+    }
 }
+
+/// How long the clock waits for the recorder to leave at the end: longer
+/// than the recorder waits for the last states.
+const FAREWELL: Duration = Duration::from_secs(5);
 
 /// The states of the step being collected.
 struct Lockstep {

@@ -8,7 +8,9 @@
 //! run on the async threads, and the writer wakes once per step. (Handing
 //! every message to a task instead woke a thread per message: in `tasks`
 //! that halved the lockstep's rate.) On Stop, Error, or the clock leaving,
-//! the file is finished once every vehicle's last state is in.
+//! the file is finished once every vehicle's last state is in, or after a
+//! grace period; a stopped run whose last states never came is then
+//! reported as aborted, naming them, never as complete.
 
 use std::ops::Range;
 use std::path::PathBuf;
@@ -266,6 +268,28 @@ impl Recorder {
         }
     }
 
+    /// Vehicles whose last state is not in (at most ten named), if any.
+    fn missing_last_states(&self) -> Option<String> {
+        let last = self.spec.scenario.steps();
+        let missing: Vec<usize> = (0..self.vehicles())
+            .filter(|&id| self.last_step[id] != Some(last))
+            .collect();
+        if missing.is_empty() {
+            return None;
+        }
+        let named: Vec<String> = missing.iter().take(10).map(usize::to_string).collect();
+        let more = missing.len().saturating_sub(10);
+        let more = if more > 0 {
+            format!(" and {more} more")
+        } else {
+            String::new()
+        };
+        Some(format!(
+            "the last state (step {last}) of vehicle(s) {}{more} never came",
+            named.join(", ")
+        ))
+    }
+
     /// The clock's token vanished.
     fn clock_left(&self) -> Ending {
         Ending {
@@ -425,7 +449,7 @@ pub async fn run(
     // Only the callbacks hold the node now: when the session closes and drops
     // them, the news channel closes too.
     drop(node);
-    let _token = session
+    let token = session
         .liveliness()
         .declare_token(topics::alive(&run, RECORDER_NODE))
         .await
@@ -434,13 +458,21 @@ pub async fn run(
     let ended = wait_for_end(&mut news, cancel).await;
     drop(all);
     drop(clock_watch);
-    let malformed = {
+    // The clock waits for this before it closes: it may be what routes
+    // the last states here.
+    drop(token);
+    let (ended, malformed) = {
         // Even after a panicked step, finish what was gathered.
         let mut recorder = recorder
             .lock()
             .unwrap_or_else(|poisoned| poisoned.into_inner());
         recorder.finish();
-        recorder.malformed.total()
+        // A stopped run whose last states never came is not complete.
+        let ended = match (ended, recorder.missing_last_states()) {
+            (Ended::Stopped, Some(missing)) => Ended::Aborted(missing),
+            (ended, _) => ended,
+        };
+        (ended, recorder.malformed.total())
     };
     let messages = tokio::task::spawn_blocking(move || writer_thread.join())
         .await
@@ -542,6 +574,11 @@ mod tests {
         assert!(!stopping.all_in);
         ending.merge(stopping);
         assert!(ending.begun());
+        // Were the grace period over now, the run would not be complete.
+        assert_eq!(
+            r.missing_last_states().as_deref(),
+            Some("the last state (step 2) of vehicle(s) 2 never came")
+        );
         let (key, last) = state(&r, 2, 2);
         let all_in = r
             .handle(&key, &last)
@@ -549,6 +586,7 @@ mod tests {
             .expect("the last state is news");
         ending.merge(all_in);
         assert!(ending.all_in);
+        assert_eq!(r.missing_last_states(), None);
         assert_eq!(ending.verdict(), Ended::Stopped);
         r.finish();
         let count: usize = batches.iter().map(|b| b.records.len()).sum();
