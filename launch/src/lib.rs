@@ -24,7 +24,7 @@ use platoon_model::BadInput;
 use platoon_nodes::bus::BusOptions;
 use platoon_nodes::clock::{self, ClockOptions, ClockReport};
 use platoon_nodes::recorder::{self, RecorderReport};
-use platoon_nodes::vehicle::{self, Ended};
+use platoon_nodes::{host, Ended};
 use platoon_nodes::worker;
 use platoon_recordings::RecordingWriter;
 use tokio::process::{Child, Command};
@@ -143,10 +143,8 @@ fn host_vehicles(
     let n = spec.roster.ring.vehicles;
     match (options.hosting, endpoint) {
         (Hosting::Tasks, _) => {
-            for id in 0..n {
-                let vehicle = vehicle::run(session.clone(), spec.clone(), id);
-                nodes.tasks.push(tokio::spawn(vehicle));
-            }
+            let vehicles = host::run(session.clone(), spec.clone(), (0..n).collect());
+            nodes.tasks.push(tokio::spawn(vehicles));
         }
         (Hosting::Workers(k), Some(endpoint)) => {
             let k = k.min(n);

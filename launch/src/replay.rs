@@ -14,7 +14,7 @@ use platoon_model::run::RunSpec;
 use platoon_model::BadInput;
 use platoon_nodes::bus::{lockstep_publisher, zerr, BusOptions};
 use platoon_nodes::clock::ClockOptions;
-use platoon_nodes::{playback, recorder, spec, vehicle};
+use platoon_nodes::{host, playback, recorder, spec};
 use platoon_recordings::steps::Steps;
 use platoon_recordings::{RecordedMessage, RecordingError, RecordingReader};
 use tokio::sync::mpsc;
@@ -233,10 +233,8 @@ pub async fn replay_live(
         });
         let playback = playback::run(session.clone(), spec.clone(), played, steps_out);
         nodes.tasks.push(tokio::spawn(playback));
-        for &id in &live {
-            let vehicle = vehicle::run(session.clone(), spec.clone(), id);
-            nodes.tasks.push(tokio::spawn(vehicle));
-        }
+        let vehicles = host::run(session.clone(), spec.clone(), live.clone());
+        nodes.tasks.push(tokio::spawn(vehicles));
         Ok(nodes)
     };
     let (report, recording) = lockstep(

@@ -198,18 +198,23 @@ impl Clock<'_> {
         }
         let timeout = self.options.startup_timeout;
         let started = Instant::now();
-        let mut hello = tokio::time::interval(Duration::from_millis(20));
+        // Every Hello makes every vehicle answer, so Hellos back off: an
+        // answer storm must not outgrow the time it takes to deliver.
+        let mut pause = HELLO_FIRST;
+        let mut hello = tokio::time::Instant::now();
         while !(expected.is_empty() && self.lockstep.complete()) {
             tokio::select! {
                 biased;
                 why = cancel.as_mut() => bail!("interrupted by {why} during the handshake"),
-                _ = hello.tick() => {
+                _ = tokio::time::sleep_until(hello) => {
                     if started.elapsed() > timeout {
                         let missing: Vec<_> = expected.iter().take(10).cloned().collect();
                         let missing = missing.join(", ");
                         bail!("handshake timed out after {timeout:?}: no answer from {missing}");
                     }
                     self.publish(&self.control, &Control::Hello).await?;
+                    hello = tokio::time::Instant::now() + pause;
+                    pause = (pause * 2).min(HELLO_LAST);
                 }
                 event = self.inbox.recv() => match event {
                     Some(Event::State(s)) => self.lockstep.receive(&s, 0),
@@ -326,6 +331,13 @@ impl Clock<'_> {
         }
     }
 }
+
+/// The pause after the first Hello; each next one doubles, up to
+/// [`HELLO_LAST`].
+const HELLO_FIRST: Duration = Duration::from_millis(20);
+
+/// The longest pause between Hellos.
+const HELLO_LAST: Duration = Duration::from_millis(500);
 
 /// How long the clock waits for the recorder to leave at the end: longer
 /// than the recorder waits for the last states.

@@ -27,12 +27,22 @@
 
 pub mod bus;
 pub mod clock;
+pub mod host;
 mod neighbours;
 pub mod playback;
 pub mod recorder;
 pub mod spec;
-pub mod vehicle;
+mod vehicle;
 pub mod worker;
+
+/// How a node's run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Ended {
+    /// The clock stopped the run after the last step.
+    Stopped,
+    /// The run was aborted; the text says why.
+    Aborted(String),
+}
 
 /// Node names as they appear in liveliness tokens and `Ready` messages.
 pub(crate) fn vehicle_node(id: u32) -> String {

@@ -22,6 +22,11 @@ impl Neighbours {
         Neighbours { ids, depth, slots }
     }
 
+    /// The neighbours' ids.
+    pub fn ids(&self) -> &[u32] {
+        &self.ids
+    }
+
     fn index(&self, id: u32, step: u64) -> Option<usize> {
         let n = self.ids.iter().position(|&i| i == id)?;
         Some(n * self.depth + (step % self.depth as u64) as usize)

@@ -14,8 +14,7 @@ use tokio::sync::mpsc;
 use zenoh::Session;
 
 use crate::bus::{forward, lockstep_publisher, zerr};
-use crate::vehicle::Ended;
-use crate::vehicle_node;
+use crate::{vehicle_node, Ended};
 
 enum Event {
     Tick(Tick),

@@ -28,8 +28,7 @@ use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
-use crate::vehicle::Ended;
-use crate::{Malformed, RECORDER_NODE};
+use crate::{Ended, Malformed, RECORDER_NODE};
 
 /// What the recorder wrote.
 #[derive(Debug, Clone)]

@@ -1,15 +1,14 @@
-//! The worker node: hosts a share of a run's vehicles as tasks on one
-//! session, so a run can span processes and machines (one worker per host).
+//! The worker node: hosts a share of a run's vehicles on one session
+//! ([`crate::host`]), so a run can span processes and machines.
 
 use std::sync::Arc;
 
 use platoon_model::run::RunSpec;
 use zenoh::Session;
 
-use crate::vehicle::{self, Ended};
+use crate::Ended;
 
-/// Runs vehicles `ids` of `spec` until the run stops; the first abort (in
-/// time) is the worker's.
+/// Runs vehicles `ids` of `spec` until the run stops, on one host.
 pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow::Result<Ended> {
     let n = spec.roster.ring.vehicles;
     if let Some(bad) = ids.iter().find(|&&id| id >= n) {
@@ -18,19 +17,7 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
             spec.run
         );
     }
-    let mut vehicles = tokio::task::JoinSet::new();
-    for id in ids {
-        vehicles.spawn(vehicle::run(session.clone(), spec.clone(), id));
-    }
-    let mut ended = Ended::Stopped;
-    while let Some(finished) = vehicles.join_next().await {
-        match finished?? {
-            Ended::Stopped => {}
-            aborted if ended == Ended::Stopped => ended = aborted,
-            Ended::Aborted(_) => {}
-        }
-    }
-    Ok(ended)
+    crate::host::run(session, spec, ids).await
 }
 
 /// The vehicles of worker `index` of `workers`: a contiguous share, so most

@@ -7,8 +7,7 @@ use std::time::Duration;
 
 use platoon_model::run::RunSpec;
 use platoon_nodes::clock::ClockOptions;
-use platoon_nodes::vehicle::Ended;
-use platoon_nodes::{clock, recorder, spec, vehicle, worker};
+use platoon_nodes::{clock, host, recorder, spec, worker, Ended};
 
 use super::bus::BusArgs;
 use crate::output;
@@ -136,7 +135,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             }
             Node::Vehicle { id, common } => {
                 let (session, spec) = join(&common, true).await?;
-                let ended = until_stopped(&session, vehicle::run(session.clone(), spec, id));
+                let ended = until_stopped(&session, host::run(session.clone(), spec, vec![id]));
                 finish(ended.await?)
             }
             Node::Worker { vehicles, common } => {

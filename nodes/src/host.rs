@@ -1,0 +1,446 @@
+//! A host: the vehicles one session carries (every vehicle in `tasks`, a
+//! worker's share, the one vehicle of a vehicle process), on one set of
+//! subscriptions.
+//!
+//! The host subscribes once to the clock and to run control, and once to
+//! each vehicle outside it that one of its vehicles reads. A state one of
+//! its own vehicles publishes goes to the bus (for the clock, the recorder
+//! and other hosts) and straight to the hosted vehicles that read it, as
+//! Zenoh itself would deliver it inside one session, without its routing.
+//! So a step costs the same per vehicle at any N: with a subscription per
+//! vehicle and topic, every publication was matched against all of them
+//! (about 4 N), and `tasks` slowed down as N² from about 1 000 vehicles.
+//!
+//! The host steps its vehicles inside Zenoh's subscriber callbacks, as
+//! zenoh's own `z_pong` answers its pings: a step is a few microseconds of
+//! arithmetic per vehicle, and handing each message to a task would add a
+//! thread wake-up per message to the lockstep's critical path. The
+//! callbacks share one [`Host`] behind a mutex, which is never held while
+//! publishing: inside one session a publication runs its subscribers'
+//! callbacks on the spot, and another host's callback may publish back.
+
+use std::collections::BTreeSet;
+use std::sync::{Arc, Mutex};
+
+use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
+use platoon_model::run::RunSpec;
+use platoon_model::Kinematics;
+use tokio::sync::watch;
+use zenoh::key_expr::KeyExpr;
+use zenoh::pubsub::Publisher;
+use zenoh::qos::CongestionControl;
+use zenoh::{Session, Wait};
+
+use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
+use crate::vehicle::{Shared, Vehicle};
+use crate::{vehicle_node, Ended, Malformed};
+
+/// A message that reached the host.
+#[derive(Debug)]
+enum Event {
+    State(VehicleState),
+    Tick(Tick),
+    Control(Control),
+    ClockLeft,
+    Malformed { key: String, what: String },
+}
+
+/// Decodes a sample of the run (`run`) by its key; a state must carry the
+/// id of the key it came on.
+fn decode_event(run: &str, key: &str, payload: &[u8]) -> Event {
+    let malformed = |what: String| Event::Malformed {
+        key: key.to_string(),
+        what,
+    };
+    if let Some(id) = topics::vehicle_of_state_key(run, key) {
+        match codec::decode::<VehicleState>(payload) {
+            Ok(state) if state.id == id => Event::State(state),
+            Ok(state) => malformed(format!("a state of vehicle {} on {key}", state.id)),
+            Err(e) => malformed(e.to_string()),
+        }
+    } else if key.ends_with("/clock") {
+        codec::decode(payload)
+            .map(Event::Tick)
+            .unwrap_or_else(|e| malformed(e.to_string()))
+    } else {
+        codec::decode(payload)
+            .map(Event::Control)
+            .unwrap_or_else(|e| malformed(e.to_string()))
+    }
+}
+
+/// What the host answers to one event.
+#[derive(Debug, Default, PartialEq)]
+struct Answer {
+    /// States to publish, with the index of the hosted vehicle (step 0 on
+    /// Hello, step k+1 after tick k).
+    states: Vec<(usize, VehicleState)>,
+    /// Hosted vehicles (indices) to tell the clock are ready.
+    ready: Vec<usize>,
+    /// The run ended for the host.
+    ended: Option<Ended>,
+}
+
+/// The hosted vehicles' state machines, free of I/O: events in, answers
+/// out.
+struct Host {
+    shared: Shared,
+    vehicles: Vec<Vehicle>,
+    /// For each vehicle of the run, the hosted vehicles (indices) that
+    /// read it.
+    readers: Vec<Vec<u32>>,
+    /// Hosted vehicles that may be able to step.
+    pending: Vec<usize>,
+    /// "vehicle 3" or "vehicles 0-99", for logs.
+    name: String,
+    malformed: Malformed,
+}
+
+impl Host {
+    /// Hosts vehicles `ids` (each at most once, each in the roster) of
+    /// `spec`.
+    fn new(spec: Arc<RunSpec>, ids: &[u32]) -> anyhow::Result<Host> {
+        let shared = Shared::new(spec);
+        let vehicles = ids
+            .iter()
+            .map(|&id| Vehicle::new(&shared, id))
+            .collect::<anyhow::Result<Vec<_>>>()?;
+        let mut readers = vec![Vec::new(); shared.ring.vehicles as usize];
+        for (i, vehicle) in vehicles.iter().enumerate() {
+            for &j in vehicle.reads() {
+                readers[j as usize].push(i as u32);
+            }
+        }
+        let name = match ids {
+            [id] => format!("vehicle {id}"),
+            [first, .., last] => format!("vehicles {first}-{last}"),
+            [] => "no vehicles".into(),
+        };
+        let mut host = Host {
+            shared,
+            vehicles,
+            readers,
+            pending: Vec::new(),
+            name,
+            malformed: Malformed::default(),
+        };
+        // Hosted vehicles know each other's step-0 states without the bus:
+        // every node computes them from the roster alike.
+        for i in 0..host.vehicles.len() {
+            let id = host.vehicles[i].id();
+            host.deliver(id, 0, host.shared.initial[id as usize]);
+        }
+        host.pending.clear();
+        Ok(host)
+    }
+
+    /// The vehicles outside the host that a hosted vehicle reads.
+    fn outside_reads(&self) -> BTreeSet<u32> {
+        let hosted: BTreeSet<u32> = self.vehicles.iter().map(Vehicle::id).collect();
+        let reads = self.vehicles.iter().flat_map(|v| v.reads().iter().copied());
+        reads.filter(|id| !hosted.contains(id)).collect()
+    }
+
+    /// Gives vehicle `id`'s state at `step` to the hosted vehicles that
+    /// read it.
+    fn deliver(&mut self, id: u32, step: u64, state: Kinematics) {
+        let Some(readers) = self.readers.get(id as usize) else {
+            return;
+        };
+        for &r in readers {
+            self.vehicles[r as usize].receive(id, step, state);
+            self.pending.push(r as usize);
+        }
+    }
+
+    fn handle(&mut self, event: Event) -> Answer {
+        let mut answer = Answer::default();
+        match event {
+            Event::State(s) => self.deliver(s.id, s.step, Kinematics::from(&s)),
+            Event::Tick(t) => {
+                for vehicle in &mut self.vehicles {
+                    vehicle.tick(t.step);
+                }
+                // Popped from the back: the lowest index steps first.
+                self.pending.extend((0..self.vehicles.len()).rev());
+            }
+            Event::Control(Control::Hello) => {
+                for (i, vehicle) in self.vehicles.iter().enumerate() {
+                    if let Some((state, ready)) = vehicle.hello(&self.shared) {
+                        answer.states.push((i, state));
+                        if ready {
+                            answer.ready.push(i);
+                        }
+                    }
+                }
+            }
+            Event::Control(Control::Start { .. }) => {}
+            Event::Control(Control::Stop) => answer.ended = Some(Ended::Stopped),
+            Event::Control(Control::Error { message }) => {
+                answer.ended = Some(Ended::Aborted(message))
+            }
+            Event::ClockLeft => answer.ended = Some(self.clock_left()),
+            Event::Malformed { key, what } => self.malformed.note(&self.name, &key, &what),
+        }
+        self.settle(&mut answer.states);
+        answer
+    }
+
+    /// Steps every vehicle that can, and those that then can, until none
+    /// can; their new states go into `out` and to their hosted readers.
+    fn settle(&mut self, out: &mut Vec<(usize, VehicleState)>) {
+        while let Some(i) = self.pending.pop() {
+            let Some(state) = self.vehicles[i].try_step(&self.shared) else {
+                continue;
+            };
+            self.deliver(state.id, state.step, Kinematics::from(&state));
+            out.push((i, state));
+        }
+    }
+
+    /// The clock's token vanished: after the last step it may overtake
+    /// Stop; before, the run is aborted.
+    fn clock_left(&self) -> Ended {
+        let last = self.shared.spec.scenario.steps();
+        match self.vehicles.iter().map(Vehicle::step).min() {
+            Some(step) if step < last => {
+                Ended::Aborted(format!("the clock left the run at step {step}"))
+            }
+            _ => Ended::Stopped,
+        }
+    }
+}
+
+/// The host on the bus: its state machines, where their states go, and
+/// where the end of its run is announced.
+struct Node {
+    host: Mutex<Host>,
+    session: Session,
+    /// Each hosted vehicle's state key, validated once.
+    keys: Vec<KeyExpr<'static>>,
+    ready: Publisher<'static>,
+    /// Each hosted vehicle's `Ready`, encoded once.
+    ready_messages: Vec<Vec<u8>>,
+    ended: watch::Sender<Option<Ended>>,
+}
+
+impl Node {
+    /// Runs on Zenoh's callback thread: steps the vehicles under the lock,
+    /// publishes after releasing it.
+    fn deliver(&self, event: Event) {
+        // Poisoned: a step panicked (reported once, in `bus`); stay silent.
+        let Ok(mut host) = self.host.lock() else {
+            return;
+        };
+        let answer = host.handle(event);
+        drop(host);
+        let published = self.publish(&answer);
+        let ended = match published {
+            Err(e) => Some(Ended::Aborted(format!("publishing failed: {e}"))),
+            Ok(()) => answer.ended,
+        };
+        if let Some(ended) = ended {
+            // The first end counts.
+            self.ended.send_if_modified(|slot| {
+                let first = slot.is_none();
+                if first {
+                    *slot = Some(ended);
+                }
+                first
+            });
+        }
+    }
+
+    fn publish(&self, answer: &Answer) -> zenoh::Result<()> {
+        for (i, state) in &answer.states {
+            self.session
+                .put(&self.keys[*i], codec::encode(state))
+                .congestion_control(CongestionControl::Block)
+                .wait()?;
+        }
+        for &i in &answer.ready {
+            self.ready.put(self.ready_messages[i].clone()).wait()?;
+        }
+        Ok(())
+    }
+}
+
+/// Runs vehicles `ids` of `spec` on `session` until the run stops: the
+/// first end (Stop, Error, the clock leaving, a failed publication) is
+/// every hosted vehicle's.
+pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow::Result<Ended> {
+    let run = spec.run.clone();
+    let host = Host::new(spec, &ids)?;
+    let outside = host.outside_reads();
+    let keys = ids
+        .iter()
+        .map(|&id| KeyExpr::try_from(topics::vehicle_state(&run, id)).map_err(zerr))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let (ended, mut end) = watch::channel(None);
+    let node = Arc::new(Node {
+        host: Mutex::new(host),
+        session: session.clone(),
+        keys,
+        ready: lockstep_publisher(&session, topics::ready(&run)).await?,
+        ready_messages: ids
+            .iter()
+            .map(|&id| {
+                codec::encode(&Ready {
+                    node: vehicle_node(id),
+                })
+            })
+            .collect(),
+        ended,
+    });
+    let topics = outside
+        .iter()
+        .map(|&j| topics::vehicle_state(&run, j))
+        .chain([topics::clock(&run), topics::control(&run)]);
+    let mut subscriptions = Vec::new();
+    for key in topics {
+        let node = node.clone();
+        let run = run.clone();
+        let subscription = on_sample(&session, key, move |key, payload| {
+            node.deliver(decode_event(&run, key, payload))
+        });
+        subscriptions.push(subscription.await?);
+    }
+    let clock_watch = {
+        let node = node.clone();
+        on_departure(&session, topics::alive(&run, "clock"), move |_| {
+            node.deliver(Event::ClockLeft)
+        })
+        .await?
+    };
+    // Only the callbacks hold the node now: when the session closes and drops
+    // them, the end channel closes too.
+    drop(node);
+    let mut tokens = Vec::with_capacity(ids.len());
+    for &id in &ids {
+        let token = session
+            .liveliness()
+            .declare_token(topics::alive(&run, &vehicle_node(id)))
+            .await
+            .map_err(zerr)?;
+        tokens.push(token);
+    }
+    let ended = match end.wait_for(Option::is_some).await {
+        Ok(ended) => ended.clone().expect("waited for an end"),
+        Err(_) => Ended::Aborted("the session closed".into()),
+    };
+    drop(subscriptions);
+    drop(clock_watch);
+    Ok(ended)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use platoon_model::scenario::Scenario;
+
+    fn spec(vehicles: u32) -> Arc<RunSpec> {
+        let scenario = Scenario {
+            vehicles: Some(vehicles),
+            duration: 0.2,
+            warmup: 0.0,
+            ..Scenario::default()
+        };
+        scenario.validate().unwrap();
+        Arc::new(RunSpec::new("t", scenario, ""))
+    }
+
+    fn state(spec: &RunSpec, id: u32, step: u64) -> Event {
+        let initial = spec.roster.ring().initial_states();
+        Event::State(spec.state_message(id, step, initial[id as usize]))
+    }
+
+    #[test]
+    fn a_host_of_every_vehicle_steps_them_all_on_each_tick_without_the_bus() {
+        let spec = spec(10);
+        let ids: Vec<u32> = (0..10).collect();
+        let mut host = Host::new(spec.clone(), &ids).unwrap();
+        assert!(host.outside_reads().is_empty());
+        // Hello: every step-0 state, every vehicle ready at once.
+        let hello = host.handle(Event::Control(Control::Hello));
+        let steps: Vec<(usize, u32, u64)> =
+            hello.states.iter().map(|(i, s)| (*i, s.id, s.step)).collect();
+        assert_eq!(steps, (0..10).map(|i| (i, i as u32, 0)).collect::<Vec<_>>());
+        assert_eq!(hello.ready, (0..10).collect::<Vec<_>>());
+        // Tick 0: every vehicle's step-1 state, the same as the inline
+        // engine's first step.
+        let tick = host.handle(Event::Tick(Tick { step: 0, t: 0.0 }));
+        let mut stepped: Vec<VehicleState> = tick.states.into_iter().map(|(_, s)| s).collect();
+        stepped.sort_by_key(|s| s.id);
+        let mut engine = platoon_model::engine::Engine::new(&spec.scenario, &spec.roster);
+        engine.advance();
+        for (s, expected) in stepped.iter().zip(engine.states()) {
+            assert_eq!((s.step, s.x, s.v, s.a), (1, expected.x, expected.v, expected.a));
+        }
+        assert_eq!(stepped.len(), 10);
+        // Tick 1 steps again; Stop ends the run.
+        assert_eq!(
+            host.handle(Event::Tick(Tick { step: 1, t: 0.1 }))
+                .states
+                .len(),
+            10
+        );
+        assert_eq!(
+            host.handle(Event::Control(Control::Stop)).ended,
+            Some(Ended::Stopped)
+        );
+    }
+
+    #[test]
+    fn a_share_waits_for_the_states_it_reads_from_outside() {
+        let spec = spec(10);
+        let ids: Vec<u32> = (3..6).collect();
+        let mut host = Host::new(spec.clone(), &ids).unwrap();
+        let outside: Vec<u32> = host.outside_reads().into_iter().collect();
+        assert!(outside.contains(&2), "vehicle 3 reads its predecessor 2");
+        assert!(outside.iter().all(|id| !ids.contains(id)));
+        // Ready only for vehicles whose reads are all hosted.
+        let hello = host.handle(Event::Control(Control::Hello));
+        assert_eq!(hello.states.len(), 3);
+        let reads_outside = |i: usize| {
+            spec.roster.vehicles[ids[i] as usize]
+                .reads
+                .iter()
+                .any(|j| !ids.contains(j))
+        };
+        let expected: Vec<usize> = (0..3).filter(|&i| !reads_outside(i)).collect();
+        assert_eq!(hello.ready, expected);
+        for &j in &outside {
+            host.handle(state(&spec, j, 0));
+        }
+        assert_eq!(host.handle(Event::Control(Control::Hello)).ready, [0, 1, 2]);
+        // Tick 0 before the outside states of step 0 would be one more
+        // message; here they are in, so all three step.
+        let tick = host.handle(Event::Tick(Tick { step: 0, t: 0.0 }));
+        assert_eq!(tick.states.len(), 3);
+        // Tick 1 arrives before the outside step-1 states: only vehicles
+        // that read nothing outside step; the rest step as the states come.
+        let tick = host.handle(Event::Tick(Tick { step: 1, t: 0.1 }));
+        assert_eq!(tick.states.len(), expected.len());
+        let mut later = 0;
+        for &j in &outside {
+            later += host.handle(state(&spec, j, 1)).states.len();
+        }
+        assert_eq!(later, 3 - expected.len());
+    }
+
+    #[test]
+    fn forged_states_and_the_clock_leaving_early_are_handled() {
+        let spec = spec(10);
+        let wrong = codec::encode(&spec.state_message(4, 0, Kinematics::default()));
+        let event = decode_event("t", &topics::vehicle_state("t", 2), &wrong);
+        assert!(matches!(event, Event::Malformed { .. }), "{event:?}");
+        let mut host = Host::new(spec, &[3]).unwrap();
+        host.handle(event);
+        host.handle(decode_event("t", "platoon/t/clock", &[1, 2]));
+        assert_eq!(host.malformed.total(), 2);
+        assert_eq!(
+            host.handle(Event::ClockLeft).ended,
+            Some(Ended::Aborted("the clock left the run at step 0".into()))
+        );
+    }
+}
