@@ -26,9 +26,7 @@ use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
 use platoon_model::run::RunSpec;
 use platoon_model::Kinematics;
 use tokio::sync::watch;
-use zenoh::key_expr::KeyExpr;
 use zenoh::pubsub::Publisher;
-use zenoh::qos::CongestionControl;
 use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
@@ -215,9 +213,10 @@ impl Host {
 /// where the end of its run is announced.
 struct Node {
     host: Mutex<Host>,
-    session: Session,
-    /// Each hosted vehicle's state key, validated once.
-    keys: Vec<KeyExpr<'static>>,
+    /// Each hosted vehicle's state publisher: declared, a publisher keeps
+    /// its route (a `put` on the session matched the key against every
+    /// resource, N of them, each time).
+    publishers: Vec<Publisher<'static>>,
     ready: Publisher<'static>,
     /// Each hosted vehicle's `Ready`, encoded once.
     ready_messages: Vec<Vec<u8>>,
@@ -253,10 +252,7 @@ impl Node {
 
     fn publish(&self, answer: &Answer) -> zenoh::Result<()> {
         for (i, state) in &answer.states {
-            self.session
-                .put(&self.keys[*i], codec::encode(state))
-                .congestion_control(CongestionControl::Block)
-                .wait()?;
+            self.publishers[*i].put(codec::encode(state)).wait()?;
         }
         for &i in &answer.ready {
             self.ready.put(self.ready_messages[i].clone()).wait()?;
@@ -272,15 +268,14 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
     let run = spec.run.clone();
     let host = Host::new(spec, &ids)?;
     let outside = host.outside_reads();
-    let keys = ids
-        .iter()
-        .map(|&id| KeyExpr::try_from(topics::vehicle_state(&run, id)).map_err(zerr))
-        .collect::<anyhow::Result<Vec<_>>>()?;
+    let mut publishers = Vec::with_capacity(ids.len());
+    for &id in &ids {
+        publishers.push(lockstep_publisher(&session, topics::vehicle_state(&run, id)).await?);
+    }
     let (ended, mut end) = watch::channel(None);
     let node = Arc::new(Node {
         host: Mutex::new(host),
-        session: session.clone(),
-        keys,
+        publishers,
         ready: lockstep_publisher(&session, topics::ready(&run)).await?,
         ready_messages: ids
             .iter()
