@@ -50,9 +50,8 @@ const CASES: [Case; 6] = [
         vehicles: 10_000,
         duration: 600.0,
     },
-    // 10 000 vehicles do not fit two processes (4 095 each).
     Case {
-        hosting: "workers:3",
+        hosting: "workers:2",
         vehicles: 10_000,
         duration: 600.0,
     },

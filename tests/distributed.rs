@@ -374,15 +374,15 @@ fn a_recording_that_cannot_be_created_fails_before_the_run() {
 
 #[test]
 fn a_worker_share_beyond_one_process_limit_is_bad_input() {
-    // 5 000 vehicles on one worker: more than a one-thread Zenoh session's queue can carry.
+    // 9 000 vehicles on one worker: more than a one-thread Zenoh session's queue can carry.
     let output = platoon(&with_sets(
         "launch",
-        &["ring_length=100000", "density=50"],
+        &["ring_length=180000", "density=50"],
         &["--hosting", "workers:1", "--no-record"],
     ));
     common::assert_bad_input(
         &output,
-        "workers:1 with 5000 vehicles: 5000 vehicles in one process: at most 4095",
+        "workers:1 with 9000 vehicles: 9000 vehicles in one process: at most 8191",
     );
 }
 
@@ -554,7 +554,7 @@ fn sizes_that_drive_memory_are_refused_before_anything_is_allocated() {
     ]);
     common::assert_bad_input(
         &output,
-        "--vehicles `0-4294967295` is 4294967296 vehicles: at most 4095 in one process",
+        "--vehicles `0-4294967295` is 4294967296 vehicles: at most 8191 in one process",
     );
     for (set, message) in [
         ("ring_length=1e308", "at most 100000 vehicles"),

@@ -28,10 +28,11 @@ pub const ONE_THREAD_RUNTIME: &str = "(app: (worker_threads: 1), rx: (handover: 
 /// The most vehicles one process may host. With Zenoh on one thread
 /// ([`ONE_THREAD_RUNTIME`]) a callback that publishes must find room in the
 /// link's queue, since the thread that would empty it is the one waiting:
-/// a Hello makes every hosted vehicle publish a state and a Ready (under
-/// 256 bytes on the wire), and the deepest data queue Zenoh allows holds 16
-/// batches of 64 KiB ([`BusOptions::hosts_vehicles`]).
-pub const MAX_VEHICLES_PER_PROCESS: usize = 16 * 65_535 / 256;
+/// a tick makes every hosted vehicle publish its state (under 128 bytes on
+/// the wire), and the deepest data queue Zenoh allows holds 16 batches of
+/// 64 KiB ([`BusOptions::hosts_vehicles`]). The larger burst, a Hello's
+/// states and `Ready`s, is published from a thread of its own.
+pub const MAX_VEHICLES_PER_PROCESS: usize = 16 * 65_535 / 128;
 
 /// Whether one process may host `count` vehicles ([`MAX_VEHICLES_PER_PROCESS`]).
 pub fn check_vehicles_per_process(count: usize) -> Result<(), String> {

@@ -259,8 +259,9 @@ impl Clock<'_> {
                 ),
                 Ok(Some(Event::State(s))) => self.lockstep.receive(&s, next),
                 // A recorder the run does not wait for may come and go.
+                // `vehicle/3`, or a host's `vehicles/0-99`.
                 Ok(Some(Event::Left(node)))
-                    if node.starts_with("vehicle/")
+                    if node.starts_with("vehicle")
                         || (node == RECORDER_NODE && self.options.expect_recorder) =>
                 {
                     self.recorder_left |= node == RECORDER_NODE;

@@ -20,7 +20,10 @@
 //! callbacks on the spot, and another host's callback may publish back.
 
 use std::collections::BTreeSet;
-use std::sync::{Arc, Mutex};
+use std::sync::mpsc as std_mpsc;
+use std::sync::{Arc, Mutex, Weak};
+
+use anyhow::Context;
 
 use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
 use platoon_model::run::RunSpec;
@@ -29,9 +32,9 @@ use tokio::sync::watch;
 use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
 
-use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
+use crate::bus::{lockstep_publisher, on_departure, on_sample};
 use crate::vehicle::{Shared, Vehicle};
-use crate::{vehicle_node, Ended, Malformed};
+use crate::{declare_presence, vehicle_node, Ended, Malformed};
 
 /// A message that reached the host.
 #[derive(Debug)]
@@ -221,18 +224,31 @@ struct Node {
     /// Each hosted vehicle's `Ready`, encoded once.
     ready_messages: Vec<Vec<u8>>,
     ended: watch::Sender<Option<Ended>>,
+    /// Answers to Hello, for the thread that publishes them.
+    hello_answers: std_mpsc::Sender<Answer>,
 }
 
 impl Node {
     /// Runs on Zenoh's callback thread: steps the vehicles under the lock,
     /// publishes after releasing it.
     fn deliver(&self, event: Event) {
+        let hello = matches!(event, Event::Control(Control::Hello));
         // Poisoned: a step panicked (reported once, in `bus`); stay silent.
         let Ok(mut host) = self.host.lock() else {
             return;
         };
         let answer = host.handle(event);
         drop(host);
+        if hello {
+            // Gone only when the node is.
+            let _ = self.hello_answers.send(answer);
+            return;
+        }
+        self.answer(answer);
+    }
+
+    /// Publishes an answer and notes the end it brings.
+    fn answer(&self, answer: Answer) {
         let published = self.publish(&answer);
         let ended = match published {
             Err(e) => Some(Ended::Aborted(format!("publishing failed: {e}"))),
@@ -273,6 +289,7 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
         publishers.push(lockstep_publisher(&session, topics::vehicle_state(&run, id)).await?);
     }
     let (ended, mut end) = watch::channel(None);
+    let (hello_answers, answers) = std_mpsc::channel();
     let node = Arc::new(Node {
         host: Mutex::new(host),
         publishers,
@@ -286,7 +303,9 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
             })
             .collect(),
         ended,
+        hello_answers,
     });
+    answer_hellos(Arc::downgrade(&node), answers)?;
     let topics = outside
         .iter()
         .map(|&j| topics::vehicle_state(&run, j))
@@ -310,15 +329,7 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
     // Only the callbacks hold the node now: when the session closes and drops
     // them, the end channel closes too.
     drop(node);
-    let mut tokens = Vec::with_capacity(ids.len());
-    for &id in &ids {
-        let token = session
-            .liveliness()
-            .declare_token(topics::alive(&run, &vehicle_node(id)))
-            .await
-            .map_err(zerr)?;
-        tokens.push(token);
-    }
+    let _presence = declare_presence(&session, &run, &ids).await?;
     let ended = match end.wait_for(Option::is_some).await {
         Ok(ended) => ended.clone().expect("waited for an end"),
         Err(_) => Ended::Aborted("the session closed".into()),
@@ -326,6 +337,27 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
     drop(subscriptions);
     drop(clock_watch);
     Ok(ended)
+}
+
+/// Publishes the answers to Hello on a thread of their own. A Hello makes
+/// every hosted vehicle publish a state and a `Ready` at once, the largest
+/// burst of a run: published from Zenoh's callback, with Zenoh on one
+/// thread (a vehicle process, [`crate::bus::ONE_THREAD_RUNTIME`]), it could
+/// fill the link's queue that only that same thread empties. The thread
+/// ends with the node.
+fn answer_hellos(node: Weak<Node>, answers: std_mpsc::Receiver<Answer>) -> anyhow::Result<()> {
+    std::thread::Builder::new()
+        .name("hello-answers".into())
+        .spawn(move || {
+            for answer in answers {
+                match node.upgrade() {
+                    Some(node) => node.answer(answer),
+                    None => break,
+                }
+            }
+        })
+        .context("starting the thread that answers Hello")?;
+    Ok(())
 }
 
 #[cfg(test)]
@@ -357,8 +389,11 @@ mod tests {
         assert!(host.outside_reads().is_empty());
         // Hello: every step-0 state, every vehicle ready at once.
         let hello = host.handle(Event::Control(Control::Hello));
-        let steps: Vec<(usize, u32, u64)> =
-            hello.states.iter().map(|(i, s)| (*i, s.id, s.step)).collect();
+        let steps: Vec<(usize, u32, u64)> = hello
+            .states
+            .iter()
+            .map(|(i, s)| (*i, s.id, s.step))
+            .collect();
         assert_eq!(steps, (0..10).map(|i| (i, i as u32, 0)).collect::<Vec<_>>());
         assert_eq!(hello.ready, (0..10).collect::<Vec<_>>());
         // Tick 0: every vehicle's step-1 state, the same as the inline
@@ -369,7 +404,10 @@ mod tests {
         let mut engine = platoon_model::engine::Engine::new(&spec.scenario, &spec.roster);
         engine.advance();
         for (s, expected) in stepped.iter().zip(engine.states()) {
-            assert_eq!((s.step, s.x, s.v, s.a), (1, expected.x, expected.v, expected.a));
+            assert_eq!(
+                (s.step, s.x, s.v, s.a),
+                (1, expected.x, expected.v, expected.a)
+            );
         }
         assert_eq!(stepped.len(), 10);
         // Tick 1 steps again; Stop ends the run.

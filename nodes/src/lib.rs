@@ -49,6 +49,44 @@ pub(crate) fn vehicle_node(id: u32) -> String {
     format!("vehicle/{id}")
 }
 
+/// The presence of vehicles `ids` (ascending): a liveliness token for each
+/// run of consecutive ids, `vehicle/<id>` for one, `vehicles/<a>-<b>` for
+/// several, so a host of N vehicles declares one token, not N (each token
+/// is a resource in Zenoh's routing tables, and their number slowed every
+/// publication).
+pub(crate) async fn declare_presence(
+    session: &zenoh::Session,
+    run: &str,
+    ids: &[u32],
+) -> anyhow::Result<Vec<zenoh::liveliness::LivelinessToken>> {
+    let mut tokens = Vec::new();
+    for (first, last) in consecutive_runs(ids) {
+        let node = match first == last {
+            true => vehicle_node(first),
+            false => format!("vehicles/{first}-{last}"),
+        };
+        let token = session
+            .liveliness()
+            .declare_token(platoon_messages::topics::alive(run, &node))
+            .await
+            .map_err(bus::zerr)?;
+        tokens.push(token);
+    }
+    Ok(tokens)
+}
+
+/// The runs of consecutive values in `ids`, as (first, last).
+fn consecutive_runs(ids: &[u32]) -> Vec<(u32, u32)> {
+    let mut runs: Vec<(u32, u32)> = Vec::new();
+    for &id in ids {
+        match runs.last_mut() {
+            Some((_, last)) if last.checked_add(1) == Some(id) => *last = id,
+            _ => runs.push((id, id)),
+        }
+    }
+    runs
+}
+
 /// The recorder's node name.
 pub(crate) const RECORDER_NODE: &str = "recorder";
 
@@ -75,5 +113,22 @@ impl Malformed {
     /// Every malformed message noted.
     pub(crate) fn total(&self) -> u64 {
         self.counts.values().sum()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn presence_is_one_token_per_run_of_consecutive_ids() {
+        assert_eq!(super::consecutive_runs(&[]), []);
+        assert_eq!(super::consecutive_runs(&[4]), [(4, 4)]);
+        assert_eq!(
+            super::consecutive_runs(&[0, 1, 2, 5, 7, 8]),
+            [(0, 2), (5, 5), (7, 8)]
+        );
+        assert_eq!(
+            super::consecutive_runs(&[u32::MAX - 1, u32::MAX]),
+            [(u32::MAX - 1, u32::MAX)]
+        );
     }
 }

@@ -14,7 +14,7 @@ use tokio::sync::mpsc;
 use zenoh::Session;
 
 use crate::bus::{forward, lockstep_publisher, zerr};
-use crate::{vehicle_node, Ended};
+use crate::{declare_presence, vehicle_node, Ended};
 
 enum Event {
     Tick(Tick),
@@ -46,17 +46,10 @@ pub async fn run(
     let _clock = forward(&session, topics::clock(run), events.clone(), decode).await?;
     let _control = forward(&session, topics::control(run), events, decode).await?;
     let mut publishers = Vec::new();
-    let mut tokens = Vec::new();
     for &id in &ids {
         publishers.push(lockstep_publisher(&session, topics::vehicle_state(run, id)).await?);
-        tokens.push(
-            session
-                .liveliness()
-                .declare_token(topics::alive(run, &vehicle_node(id)))
-                .await
-                .map_err(zerr)?,
-        );
     }
+    let _presence = declare_presence(&session, run, &ids).await?;
     let ready = lockstep_publisher(&session, topics::ready(run)).await?;
     let (mut step, mut states) = steps.recv().await.context("the recording has no step 0")?;
     let publish = |step: u64, states: &[Kinematics]| -> Vec<(usize, Vec<u8>)> {

@@ -51,11 +51,10 @@ pub(crate) struct Vehicle {
 impl Vehicle {
     pub(crate) fn new(shared: &Shared, id: u32) -> anyhow::Result<Vehicle> {
         let spec = &shared.spec;
-        let entry = spec
-            .roster
-            .vehicles
-            .get(id as usize)
-            .with_context(|| format!("vehicle {id} is not in the roster of run {}", spec.run))?;
+        let entry =
+            spec.roster.vehicles.get(id as usize).with_context(|| {
+                format!("vehicle {id} is not in the roster of run {}", spec.run)
+            })?;
         // Two steps in flight, plus the delay's worth of history for V2V values.
         let depth = shared.rule.link.delay as usize + 2;
         Ok(Vehicle {

@@ -39,6 +39,10 @@ pub(crate) fn create_mcap<W: Write + Seek>(
         .compression(Some(Compression::Zstd))
         .compression_threads(0)
         .compression_level(1)
+        // A message index per channel and chunk: with a channel per vehicle
+        // that was one record per message, which tripled the writer's time
+        // and made files 5 times larger. Readers read chunks in order.
+        .emit_message_indexes(false)
         .profile("platoon")
         .library(concat!("platoon/", env!("CARGO_PKG_VERSION")))
         .create(out)?;
