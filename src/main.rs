@@ -83,10 +83,8 @@ fn main() -> ExitCode {
             let bad = error.chain().any(|e| {
                 e.is::<BadInput>()
                     || e.is::<platoon_model::scenario::ScenarioError>()
-                    || matches!(
-                        e.downcast_ref::<platoon_recordings::RecordingError>(),
-                        Some(platoon_recordings::RecordingError::Create { .. })
-                    )
+                    || e.downcast_ref::<platoon_recordings::RecordingError>()
+                        .is_some_and(platoon_recordings::RecordingError::is_bad_input)
             });
             ExitCode::from(if bad { 2 } else { 1 })
         }

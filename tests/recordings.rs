@@ -6,6 +6,13 @@ mod common;
 use std::path::Path;
 
 use common::{assert_bad_input, json, platoon, stderr, with_sets};
+use platoon_messages::VehicleState;
+use platoon_model::engine::Engine;
+use platoon_model::roster::Roster;
+use platoon_model::run::RunSpec;
+use platoon_model::scenario::Scenario;
+use platoon_recordings::writer::Channel;
+use platoon_recordings::RecordingWriter;
 
 fn path_str(path: &Path) -> &str {
     path.to_str().expect("a UTF-8 path")
@@ -258,7 +265,12 @@ print(states, "platoon" in meta, meta["platoon"]["format_version"])
 /// An MCAP file with `platoon` metadata of the given format version (none
 /// for a file of another tool) and one channel of the given schema.
 fn hand_made(path: &Path, version: Option<&str>, schema: &str) {
-    let scenario = platoon_model::scenario::Scenario::default();
+    // Two vehicles, a channel each; a state of vehicle 0 at step 0.
+    let scenario = platoon_model::scenario::Scenario {
+        vehicles: Some(2),
+        ..Default::default()
+    };
+    scenario.validate().unwrap();
     let roster = platoon_model::roster::Roster::build(&scenario);
     let mut writer = mcap::Writer::new(std::io::BufWriter::new(
         std::fs::File::create(path).unwrap(),
@@ -286,6 +298,14 @@ fn hand_made(path: &Path, version: Option<&str>, schema: &str) {
         .add_channel(
             schema,
             "platoon/r/vehicle/0/state",
+            "bincode",
+            &Default::default(),
+        )
+        .unwrap();
+    writer
+        .add_channel(
+            schema,
+            "platoon/r/vehicle/1/state",
             "bincode",
             &Default::default(),
         )
@@ -376,5 +396,191 @@ fn a_record_longer_than_the_limit_is_refused_before_it_is_read() {
         }
         let output = platoon(&args);
         assert_bad_input(&output, "length exceeds limit: `1099511627776`");
+    }
+}
+
+/// A recording of a 10-vehicle, 20-step run, written message by message as
+/// the inline engine computes it; `tamper` decides what is written for each
+/// state: on which vehicle's channel, and what.
+fn tampered(path: &Path, tamper: &dyn Fn(VehicleState) -> Vec<(u32, VehicleState)>) {
+    let scenario = Scenario {
+        vehicles: Some(10),
+        duration: 2.0,
+        warmup: 0.0,
+        ..Scenario::default()
+    };
+    scenario.validate().unwrap();
+    let spec = RunSpec::new("r", scenario, "");
+    let mut writer = RecordingWriter::create(path, &spec).unwrap();
+    let mut engine = Engine::new(&spec.scenario, &spec.roster);
+    for k in 0..=spec.scenario.steps() {
+        if k > 0 {
+            engine.advance();
+        }
+        for (id, at) in engine.states().iter().enumerate() {
+            for (channel, state) in tamper(spec.state_message(id as u32, k, *at)) {
+                let payload = platoon_messages::codec::encode(&state);
+                writer
+                    .write(Channel::State(channel), spec.log_time(k), &payload)
+                    .unwrap();
+            }
+        }
+    }
+    writer.finish().unwrap();
+}
+
+#[test]
+fn inconsistent_recordings_are_named_and_never_analysed() {
+    // Messages are numbered in file order: step k's state of vehicle i is
+    // message 10 k + i + 1. Each of these once gave figures without a word (every state twice: a
+    // mean speed of half the true one, collisions and a gap of -1748 m; a
+    // state on another vehicle's channel: a collision; x = NaN: fuel null).
+    let dir = tempfile::tempdir().unwrap();
+    let untouched = |s: VehicleState| vec![(s.id, s)];
+    let fine = dir.path().join("fine.mcap");
+    tampered(&fine, &untouched);
+    let output = platoon(&["analyze", path_str(&fine), "--json"]);
+    assert!(output.status.success(), "{}", stderr(&output));
+    type Tamper = Box<dyn Fn(VehicleState) -> Vec<(u32, VehicleState)>>;
+    let at = |id: u32, step: u64, change: fn(VehicleState) -> Vec<(u32, VehicleState)>| -> Tamper {
+        Box::new(move |s: VehicleState| match (s.id, s.step) == (id, step) {
+            true => change(s),
+            false => vec![(s.id, s)],
+        })
+    };
+    let cases: Vec<(&str, Tamper, &str)> = vec![
+        (
+            "twice",
+            Box::new(|s: VehicleState| vec![(s.id, s), (s.id, s)]),
+            "message 2: vehicle 0's state of step 0 comes again after step 0",
+        ),
+        (
+            "swapped",
+            at(3, 5, |s| vec![(3, VehicleState { id: 4, ..s })]),
+            "message 54: a state of vehicle 4 on platoon/r/vehicle/3/state, the channel of vehicle 3",
+        ),
+        (
+            "nan",
+            at(2, 7, |s| vec![(2, VehicleState { x: f64::NAN, ..s })]),
+            "message 73: vehicle 2's state of step 7 has x = NaN",
+        ),
+        (
+            "lost",
+            at(6, 9, |_| vec![]),
+            "message 106: vehicle 6's states jump from step 8 to 10 (lost in between)",
+        ),
+        (
+            "clock",
+            at(5, 3, |s| vec![(5, VehicleState { t: 99.0, ..s })]),
+            "message 36: vehicle 5's state of step 3 says t = 99 s, not the step's 0.30000000000000004 s",
+        ),
+    ];
+    for (name, tamper, message) in &cases {
+        let path = dir.path().join(format!("{name}.mcap"));
+        tampered(&path, tamper);
+        let out = dir.path().join(format!("{name}.csv"));
+        let figure = dir.path().join(format!("{name}.svg"));
+        for command in [
+            vec!["analyze", path_str(&path)],
+            vec!["info", path_str(&path)],
+            vec![
+                "export",
+                "--format",
+                "csv",
+                "--out",
+                path_str(&out),
+                path_str(&path),
+            ],
+            vec!["plot", "--out", path_str(&figure), path_str(&path)],
+            vec!["replay", "--rate", "0", "--wait", "0", path_str(&path)],
+            vec!["replay", "--live", "0", path_str(&path)],
+        ] {
+            let output = platoon(&command);
+            assert_bad_input(&output, &format!("inconsistent recording: {message}"));
+            assert!(
+                stderr(&output).contains(&format!("{name}.mcap")),
+                "{command:?}: {}",
+                stderr(&output)
+            );
+        }
+    }
+}
+
+#[test]
+fn metadata_that_disagrees_with_the_channels_is_refused_before_anything_is_sized() {
+    let dir = tempfile::tempdir().unwrap();
+    let write = |path: &Path, roster: serde_json::Value, scenario: &Scenario| {
+        let mut writer = mcap::Writer::new(std::io::BufWriter::new(
+            std::fs::File::create(path).unwrap(),
+        ))
+        .unwrap();
+        let metadata = [
+            ("format_version", "1".to_string()),
+            ("run", "r".to_string()),
+            ("scenario", serde_json::to_string(scenario).unwrap()),
+            ("roster", roster.to_string()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        writer
+            .write_metadata(&mcap::records::Metadata {
+                name: "platoon".into(),
+                metadata,
+            })
+            .unwrap();
+        let schema = writer
+            .add_schema("platoon.VehicleState", "platoon-layout", b"")
+            .unwrap();
+        for id in 0..10 {
+            let topic = format!("platoon/r/vehicle/{id}/state");
+            writer
+                .add_channel(schema, &topic, "bincode", &Default::default())
+                .unwrap();
+        }
+        writer.finish().unwrap();
+    };
+    let ten = Scenario {
+        vehicles: Some(10),
+        ..Scenario::default()
+    };
+    ten.validate().unwrap();
+    // A roster claiming 4 000 000 000 vehicles, where 10 channels are.
+    let mut claim = serde_json::to_value(Roster::build(&ten)).unwrap();
+    claim["ring"]["vehicles"] = 4_000_000_000u64.into();
+    let huge = dir.path().join("huge.mcap");
+    write(&huge, claim, &ten);
+    // A scenario and roster of 20 vehicles, where 10 channels are.
+    let twenty = Scenario {
+        vehicles: Some(20),
+        ..Scenario::default()
+    };
+    twenty.validate().unwrap();
+    let fewer = dir.path().join("fewer.mcap");
+    write(
+        &fewer,
+        serde_json::to_value(Roster::build(&twenty)).unwrap(),
+        &twenty,
+    );
+    let figure = dir.path().join("f.png");
+    for (path, message) in [
+        (&huge, "the roster is not the one its scenario gives"),
+        (
+            &fewer,
+            "inconsistent recording: 10 state channels for the roster's 20 vehicles",
+        ),
+    ] {
+        for command in [
+            vec!["analyze", path_str(path)],
+            vec!["info", path_str(path)],
+            vec!["plot", "--out", path_str(&figure), path_str(path)],
+            vec!["replay", "--live", "0", path_str(path)],
+        ] {
+            let started = std::time::Instant::now();
+            let output = platoon(&command);
+            assert_bad_input(&output, message);
+            // Refused at once: nothing was sized from the claim.
+            assert!(started.elapsed().as_secs() < 10, "{command:?}");
+        }
     }
 }

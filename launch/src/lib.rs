@@ -253,19 +253,23 @@ pub(crate) async fn lockstep(
         .stop(tokio::time::Instant::now() + Duration::from_secs(5))
         .await;
     let _ = session.close().await;
-    let report = report.map_err(|e| match &recording {
-        Ok(Some(r)) => e.context(format!(
-            "run {} failed (recording closed: {})",
-            spec.run,
+    let run = &spec.run;
+    match (report, recording) {
+        (Ok(report), Ok(recording)) => Ok((report, recording)),
+        (Err(e), Ok(Some(r))) => Err(e.context(format!(
+            "run {run} failed (recording closed: {})",
             r.path.display()
-        )),
-        Ok(None) => e.context(format!("run {} failed", spec.run)),
-        Err(recorder) => {
-            tracing::error!("the recorder failed too: {recorder:#}");
-            e.context(format!("run {} failed", spec.run))
+        ))),
+        (Err(e), Ok(None)) => Err(e.context(format!("run {run} failed"))),
+        // The recorder's failure (a full disk) is the cause: the clock only
+        // saw it leave.
+        (report, Err(recorder)) => {
+            if let Err(clock) = report {
+                tracing::info!("the clock: {clock:#}");
+            }
+            Err(recorder.context(format!("run {run} failed")))
         }
-    })?;
-    Ok((report, recording?))
+    }
 }
 
 fn spawn_node(

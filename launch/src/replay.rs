@@ -203,6 +203,15 @@ pub async fn replay_live(
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<LiveOutcome> {
     let recorded = RecordingReader::open(path)?.spec().clone();
+    // Every message is checked before anything starts: an inconsistent
+    // file is a clear error, not a run that stalls where the playback
+    // reaches it. A truncated one plays up to its cut.
+    for message in RecordingReader::open(path)? {
+        match message {
+            Ok(_) | Err(RecordingError::Truncated { .. }) => {}
+            Err(e) => return Err(e.into()),
+        }
+    }
     let n = recorded.roster.ring.vehicles;
     if let Some(&bad) = live.iter().find(|&&id| id >= n) {
         bail!(BadInput(format!(
@@ -241,7 +250,7 @@ pub async fn replay_live(
         &spec,
         bus,
         record.as_deref(),
-        &ClockOptions::default(),
+        &ClockOptions::for_vehicles(n),
         start,
         progress,
         cancel,

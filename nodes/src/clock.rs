@@ -43,6 +43,24 @@ impl Default for ClockOptions {
     }
 }
 
+impl ClockOptions {
+    /// The defaults for a run of `vehicles`: the start-up timeout grows with
+    /// N ([`startup_timeout`]).
+    pub fn for_vehicles(vehicles: u32) -> ClockOptions {
+        ClockOptions {
+            startup_timeout: startup_timeout(vehicles),
+            ..ClockOptions::default()
+        }
+    }
+}
+
+/// The default start-up timeout of a run of `vehicles`: 60 s, and 5 ms
+/// more per vehicle (10 000 vehicles were ready within 5 s in `tasks` and
+/// 9 s in `workers:2`; docs/performance.md).
+pub fn startup_timeout(vehicles: u32) -> Duration {
+    Duration::from_secs(60) + Duration::from_millis(5) * vehicles
+}
+
 /// A finished run as the clock saw it.
 #[derive(Debug, Clone)]
 pub struct ClockReport {
@@ -167,7 +185,12 @@ impl Clock<'_> {
         progress: &mut impl FnMut(u64),
         cancel: &mut Pin<&mut impl Future<Output = String>>,
     ) -> anyhow::Result<Instant> {
+        let handshake = Instant::now();
         self.handshake(cancel).await?;
+        tracing::info!(
+            "every node ready after a handshake of {:.3} s",
+            handshake.elapsed().as_secs_f64()
+        );
         let steps = self.spec.scenario.steps();
         self.metrics
             .observe(self.spec.scenario.time(0), &self.lockstep.states);

@@ -22,8 +22,8 @@ use anyhow::Context;
 use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
 use platoon_model::run::RunSpec;
 use platoon_recordings::writer::Channel;
-use platoon_recordings::RecordingWriter;
-use tokio::sync::watch;
+use platoon_recordings::{RecordingError, RecordingWriter};
+use tokio::sync::{oneshot, watch};
 use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
 
@@ -354,26 +354,38 @@ impl Node {
     }
 }
 
+/// The writer thread and the ends the recorder holds.
+struct WriterThread {
+    batches: std_mpsc::Sender<Batch>,
+    spare: std_mpsc::Receiver<Batch>,
+    /// Resolves when the thread ends before it is told to: a failed write.
+    failed: oneshot::Receiver<()>,
+    thread: std::thread::JoinHandle<Result<u64, RecordingError>>,
+}
+
 /// The writer thread: it writes the batches it is sent, sends them back
-/// for reuse, and finishes the file once the sender is gone.
-#[allow(clippy::type_complexity)]
-fn spawn_writer(
-    mut writer: RecordingWriter,
-) -> anyhow::Result<(
-    std_mpsc::Sender<Batch>,
-    std_mpsc::Receiver<Batch>,
-    std::thread::JoinHandle<anyhow::Result<u64>>,
-)> {
+/// for reuse, and finishes the file once the sender is gone. At the first
+/// failed write (a full disk) it stops, says so on `failed`, and returns
+/// the error; the file then holds what was written before.
+fn spawn_writer(mut writer: RecordingWriter) -> anyhow::Result<WriterThread> {
     let (to_writer, batches) = std_mpsc::channel::<Batch>();
     let (to_reuse, spare) = std_mpsc::channel::<Batch>();
+    let (failure, failed) = oneshot::channel();
     let thread = std::thread::Builder::new()
         .name("recorder-writer".into())
-        .spawn(move || -> anyhow::Result<u64> {
+        .spawn(move || {
             let mut written = 0u64;
-            for mut batch in batches {
+            let mut write = |batch: &Batch| -> Result<(), RecordingError> {
                 for (channel, log_time, bytes) in batch.records.iter() {
                     writer.write(*channel, *log_time, &batch.bytes[bytes.clone()])?;
                     written += 1;
+                }
+                Ok(())
+            };
+            for mut batch in batches {
+                if let Err(e) = write(&batch) {
+                    let _ = failure.send(());
+                    return Err(e);
                 }
                 batch.clear();
                 // Gone only once the recording is finished.
@@ -383,7 +395,12 @@ fn spawn_writer(
             Ok(written)
         })
         .context("starting the recorder's writer thread")?;
-    Ok((to_writer, spare, thread))
+    Ok(WriterThread {
+        batches: to_writer,
+        spare,
+        failed,
+        thread,
+    })
 }
 
 /// Waits for the run's end (or `cancel`), then until every vehicle's last
@@ -391,6 +408,7 @@ fn spawn_writer(
 async fn wait_for_end(
     news: &mut watch::Receiver<Ending>,
     cancel: impl std::future::Future<Output = String>,
+    writer_failed: &mut oneshot::Receiver<()>,
 ) -> Ended {
     let grace = tokio::select! {
         ending = news.wait_for(Ending::begun) => match ending {
@@ -398,6 +416,8 @@ async fn wait_for_end(
             Err(_) => return Ended::Aborted("the session closed".into()),
         },
         why = cancel => return Ended::Aborted(format!("interrupted by {why}")),
+        // The writer thread's error says what failed.
+        _ = writer_failed => return Ended::Aborted("the recording could not be written".into()),
     };
     let _ = tokio::time::timeout(grace, news.wait_for(|e| e.all_in)).await;
     let verdict = news.borrow().verdict();
@@ -416,8 +436,13 @@ pub async fn run(
 ) -> anyhow::Result<RecorderReport> {
     let run = spec.run.clone();
     let path = writer.path().to_path_buf();
-    let (to_writer, spare, writer_thread) = spawn_writer(writer)?;
-    let recorder = Arc::new(Mutex::new(Recorder::new(spec.clone(), to_writer, spare)));
+    let WriterThread {
+        batches,
+        spare,
+        mut failed,
+        thread: writer_thread,
+    } = spawn_writer(writer)?;
+    let recorder = Arc::new(Mutex::new(Recorder::new(spec.clone(), batches, spare)));
     let (ending, mut news) = watch::channel(Ending::default());
     let node = Arc::new(Node {
         recorder: recorder.clone(),
@@ -454,7 +479,7 @@ pub async fn run(
         .await
         .map_err(zerr)?;
 
-    let ended = wait_for_end(&mut news, cancel).await;
+    let ended = wait_for_end(&mut news, cancel, &mut failed).await;
     drop(all);
     drop(clock_watch);
     // The clock waits for this before it closes: it may be what routes
@@ -476,7 +501,8 @@ pub async fn run(
     let messages = tokio::task::spawn_blocking(move || writer_thread.join())
         .await
         .context("waiting for the recorder's writer thread")?
-        .map_err(|_| anyhow::anyhow!("the recorder's writer thread panicked"))??;
+        .map_err(|_| anyhow::anyhow!("the recorder's writer thread panicked"))?
+        .map_err(|e| anyhow::Error::new(e).context("the recording stopped"))?;
     Ok(RecorderReport {
         path,
         messages,

@@ -62,6 +62,9 @@ pub enum RecordingError {
     /// A record whose lengths do not fit in it.
     #[error("{path}: malformed {detail}")]
     Malformed { path: String, detail: String },
+    /// The recording's messages contradict its spec or each other.
+    #[error("{path}: inconsistent recording: {detail}")]
+    Inconsistent { path: String, detail: String },
     /// The `platoon` metadata does not parse.
     #[error("{path}: malformed `platoon` metadata: {detail}")]
     BadMetadata { path: String, detail: String },
@@ -77,6 +80,15 @@ pub enum RecordingError {
         path: String,
         reason: std::io::Error,
     },
+    /// Writing failed (the disk is full, a quota, an I/O error): the run
+    /// stops; the file holds the steps written before, readable as a
+    /// truncated recording.
+    #[error("writing {path} failed at step {step}: {reason}")]
+    WriteFailed {
+        path: String,
+        step: u64,
+        reason: std::io::Error,
+    },
     /// The run was stopped early (`reason`); the recording is closed up to
     /// there.
     #[error("{reason}; recording closed: {path}")]
@@ -87,6 +99,18 @@ pub enum RecordingError {
         path: String,
         reason: mcap::McapError,
     },
+}
+
+impl RecordingError {
+    /// Whether the error is in what the user gave (a file that is not a
+    /// readable, consistent recording; a path that cannot be created): bad
+    /// input, exit 2. A failed write (a full disk) or a stopped run is not.
+    pub fn is_bad_input(&self) -> bool {
+        !matches!(
+            self,
+            RecordingError::WriteFailed { .. } | RecordingError::Stopped { .. }
+        )
+    }
 }
 
 /// Message kinds by schema name.

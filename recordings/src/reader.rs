@@ -8,6 +8,7 @@ use std::path::Path;
 use mcap::parse_record;
 use mcap::records::{op, Record};
 use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use platoon_messages::{codec, Control, Tick, VehicleState};
 use platoon_model::roster::Roster;
 use platoon_model::run::RunSpec;
 use platoon_model::scenario::Scenario;
@@ -30,15 +31,28 @@ pub struct RecordedMessage {
     pub log_time: u64,
     /// The payload as it crossed the bus.
     pub data: Vec<u8>,
+    /// The state it holds, for a state (checked: see [`RecordingReader`]).
+    pub state: Option<VehicleState>,
 }
 
 struct Channel {
     topic: String,
     kind: Kind,
+    /// The vehicle whose states a state channel carries.
+    vehicle: Option<u32>,
 }
 
 /// A recording opened for streaming. The run's spec is read on opening (it
 /// precedes every message); messages then come one at a time.
+///
+/// Every message is checked against the spec as it comes, so no reader
+/// computes a figure from an inconsistent file: each vehicle has one state
+/// channel, named for it; every state decodes, carries its channel's
+/// vehicle, has finite values and its step's time; a vehicle's states come
+/// step after step with none twice, none missing and none beyond the
+/// scenario's last (from step 0, or later for a recorder that joined a run
+/// under way); ticks and control messages decode. The first
+/// inconsistency is [`RecordingError::Inconsistent`], naming it.
 pub struct RecordingReader {
     file: BufReader<File>,
     reader: LinearReader,
@@ -54,6 +68,11 @@ struct State {
     channels: HashMap<u16, Channel>,
     spec: Option<RunSpec>,
     messages: u64,
+    /// Each vehicle's last state's step, once the spec is known.
+    last_step: Vec<Option<u64>>,
+    /// State channels seen, and whether their number was checked.
+    state_channels: usize,
+    channels_checked: bool,
 }
 
 impl RecordingReader {
@@ -89,6 +108,9 @@ impl RecordingReader {
                 channels: HashMap::new(),
                 spec: None,
                 messages: 0,
+                last_step: Vec::new(),
+                state_channels: 0,
+                channels_checked: false,
             },
             pending: None,
             done: false,
@@ -138,6 +160,7 @@ impl RecordingReader {
                 LinearReadEvent::Record { opcode, data } => {
                     if opcode == op::DATA_END {
                         self.done = true;
+                        state.check_channel_count()?;
                         return Ok(None);
                     }
                     // Only the records a recording's reader needs, and only
@@ -266,13 +289,25 @@ impl State {
                         topic: channel.topic.clone(),
                         schema: schema.clone(),
                     })?;
-                self.channels.insert(
+                let vehicle = match kind {
+                    Kind::State => Some(self.state_channel(&channel.topic)?),
+                    Kind::Tick | Kind::Control => None,
+                };
+                let earlier = self.channels.insert(
                     channel.id,
                     Channel {
                         topic: channel.topic,
                         kind,
+                        vehicle,
                     },
                 );
+                self.state_channels += usize::from(vehicle.is_some());
+                if let Some(Channel {
+                    vehicle: Some(_), ..
+                }) = earlier
+                {
+                    self.state_channels -= 1;
+                }
             }
             Record::Message { header, data } => {
                 let channel =
@@ -285,16 +320,22 @@ impl State {
                                 header.channel_id,
                             ),
                         })?;
+                let (topic, kind, vehicle) = (channel.topic.clone(), channel.kind, channel.vehicle);
+                self.check_channel_count()?;
+                let state = self.check_message(&topic, kind, vehicle, &data)?;
                 self.messages += 1;
                 return Ok(Some(RecordedMessage {
-                    topic: channel.topic.clone(),
-                    kind: channel.kind,
+                    topic,
+                    kind,
                     log_time: header.log_time,
                     data: data.into_owned(),
+                    state,
                 }));
             }
             Record::Metadata(metadata) if metadata.name == "platoon" => {
-                self.spec = Some(self.parse_spec(&metadata.metadata)?);
+                let spec = self.parse_spec(&metadata.metadata)?;
+                self.last_step = vec![None; spec.roster.ring.vehicles as usize];
+                self.spec = Some(spec);
             }
             Record::Attachment { header, data, .. } if header.name == "launch.toml" => {
                 if let Some(spec) = self.spec.as_mut() {
@@ -340,6 +381,122 @@ impl State {
         // Nothing is sized from the metadata before it is checked.
         spec.check().map_err(bad)?;
         Ok(spec)
+    }
+
+    fn inconsistent(&self, detail: String) -> RecordingError {
+        RecordingError::Inconsistent {
+            path: self.path.clone(),
+            detail,
+        }
+    }
+
+    /// The vehicle of a state channel: its topic must be one of the run's
+    /// vehicles' (the spec precedes every channel).
+    fn state_channel(&self, topic: &str) -> Result<u32, RecordingError> {
+        let spec = self.spec.as_ref().expect("checked before channels");
+        let n = spec.roster.ring.vehicles;
+        match platoon_messages::topics::vehicle_of_state_key(&spec.run, topic) {
+            Some(id) if id < n => Ok(id),
+            Some(id) => Err(self.inconsistent(format!(
+                "a state channel {topic} for vehicle {id}, in a run of {n} vehicles"
+            ))),
+            None => Err(self.inconsistent(format!(
+                "a state channel {topic} that is no vehicle's of run {}",
+                spec.run
+            ))),
+        }
+    }
+
+    /// Every vehicle has its state channel, once the channels are laid out
+    /// (before the first message; this program writes every channel first).
+    fn check_channel_count(&mut self) -> Result<(), RecordingError> {
+        if self.channels_checked || self.spec.is_none() {
+            return Ok(());
+        }
+        self.channels_checked = true;
+        let n = self.last_step.len();
+        if self.state_channels != n {
+            return Err(self.inconsistent(format!(
+                "{} state channels for the roster's {n} vehicles",
+                self.state_channels
+            )));
+        }
+        Ok(())
+    }
+
+    /// Checks one message against the spec and what came before; the state
+    /// a state message holds.
+    fn check_message(
+        &mut self,
+        topic: &str,
+        kind: Kind,
+        vehicle: Option<u32>,
+        data: &[u8],
+    ) -> Result<Option<VehicleState>, RecordingError> {
+        let number = self.messages + 1;
+        let undecodable = |e: String| {
+            self.inconsistent(format!("message {number} on {topic} does not decode: {e}"))
+        };
+        match kind {
+            Kind::Tick => {
+                codec::decode::<Tick>(data).map_err(|e| undecodable(e.to_string()))?;
+                return Ok(None);
+            }
+            Kind::Control => {
+                codec::decode::<Control>(data).map_err(|e| undecodable(e.to_string()))?;
+                return Ok(None);
+            }
+            Kind::State => {}
+        }
+        let state = codec::decode::<VehicleState>(data).map_err(|e| undecodable(e.to_string()))?;
+        let id = vehicle.expect("state channels have a vehicle");
+        let spec = self.spec.as_ref().expect("checked before channels");
+        let step = state.step;
+        let problem = if state.id != id {
+            Some(format!(
+                "a state of vehicle {} on {topic}, the channel of vehicle {id}",
+                state.id
+            ))
+        } else if step > spec.scenario.steps() {
+            Some(format!(
+                "vehicle {id}'s state of step {step}, beyond the scenario's last step {}",
+                spec.scenario.steps()
+            ))
+        } else if let Some((name, value)) = [
+            ("x", state.x),
+            ("v", state.v),
+            ("a", state.a),
+            ("t", state.t),
+        ]
+        .into_iter()
+        .find(|(_, value)| !value.is_finite())
+        {
+            Some(format!(
+                "vehicle {id}'s state of step {step} has {name} = {value}"
+            ))
+        } else if state.t != spec.scenario.time(step) {
+            Some(format!(
+                "vehicle {id}'s state of step {step} says t = {} s, not the step's {} s",
+                state.t,
+                spec.scenario.time(step)
+            ))
+        } else {
+            match self.last_step[id as usize] {
+                Some(last) if step <= last => Some(format!(
+                    "vehicle {id}'s state of step {step} comes again after step {last} \
+                     (a state recorded twice or out of order)"
+                )),
+                Some(last) if step > last + 1 => Some(format!(
+                    "vehicle {id}'s states jump from step {last} to {step} (lost in between)"
+                )),
+                _ => None,
+            }
+        };
+        if let Some(problem) = problem {
+            return Err(self.inconsistent(format!("message {number}: {problem}")));
+        }
+        self.last_step[id as usize] = Some(step);
+        Ok(Some(state))
     }
 
     fn classify(&self, error: mcap::McapError) -> RecordingError {

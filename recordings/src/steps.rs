@@ -4,10 +4,9 @@
 
 use std::collections::BTreeMap;
 
-use platoon_messages::{codec, VehicleState};
 use platoon_model::Kinematics;
 
-use crate::{Kind, RecordingError, RecordingReader};
+use crate::{RecordingError, RecordingReader};
 
 /// How far a pass over the steps got.
 #[derive(Debug, Clone, PartialEq)]
@@ -73,15 +72,11 @@ impl Steps {
                 }
                 Some(Err(e)) => return Err(e),
             };
-            if message.kind != Kind::State {
-                continue;
-            }
-            let Ok(state) = codec::decode::<VehicleState>(&message.data) else {
+            // The reader checked it: one state per vehicle and step, in
+            // step order, of a vehicle of the roster.
+            let Some(state) = message.state else {
                 continue;
             };
-            if state.id as usize >= self.n || state.step < self.next {
-                continue;
-            }
             let n = self.n;
             let gathering = self.pending.entry(state.step).or_insert_with(|| Gathering {
                 states: vec![Kinematics::default(); n],

@@ -66,6 +66,16 @@ pub(crate) fn create_mcap<W: Write + Seek>(
     Ok(writer)
 }
 
+/// A failed write of `path` at `step`, with the operating system's cause
+/// when the file system refused it.
+fn write_error(path: &Path, reason: mcap::McapError, step: u64) -> RecordingError {
+    let path = path.display().to_string();
+    match reason {
+        mcap::McapError::Io(reason) => RecordingError::WriteFailed { path, step, reason },
+        reason => RecordingError::Mcap { path, reason },
+    }
+}
+
 /// One of a run's channels.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Channel {
@@ -87,6 +97,10 @@ pub struct RecordingWriter<W: Write + Seek = BufWriter<File>> {
     /// Channel ids: the vehicles', then the clock's and control's.
     channels: Vec<u16>,
     sequence: u32,
+    /// Step length (s), to name the step of a failed write.
+    dt: f64,
+    /// The log time of the last message written.
+    last_time: u64,
 }
 
 impl RecordingWriter {
@@ -100,10 +114,7 @@ impl RecordingWriter {
 impl<W: Write + Seek> RecordingWriter<W> {
     /// A recording of `spec` into `out`; `path` names it in errors.
     pub fn new(out: W, path: &Path, spec: &RunSpec) -> Result<RecordingWriter<W>, RecordingError> {
-        let mcap = |reason| RecordingError::Mcap {
-            path: path.display().to_string(),
-            reason,
-        };
+        let mcap = |reason| write_error(path, reason, 0);
         let mut writer = create_mcap(out, spec, Some(FORMAT_VERSION)).map_err(mcap)?;
         writer
             .attach(&Attachment {
@@ -146,6 +157,8 @@ impl<W: Write + Seek> RecordingWriter<W> {
             writer,
             channels,
             sequence: 0,
+            dt: spec.scenario.dt,
+            last_time: 0,
         })
     }
 
@@ -154,11 +167,11 @@ impl<W: Write + Seek> RecordingWriter<W> {
         &self.file
     }
 
-    fn error(&self, reason: mcap::McapError) -> RecordingError {
-        RecordingError::Mcap {
-            path: self.file.display().to_string(),
-            reason,
-        }
+    /// A failed write at `log_time`: the operating system's cause and the
+    /// step, when the file system refused it (a full disk, a quota).
+    fn error(&self, reason: mcap::McapError, log_time: u64) -> RecordingError {
+        let step = (log_time as f64 / 1e9 / self.dt).round() as u64;
+        write_error(&self.file, reason, step)
     }
 
     /// Writes one message at `log_time` (ns of simulated time).
@@ -181,16 +194,17 @@ impl<W: Write + Seek> RecordingWriter<W> {
             log_time,
             publish_time: log_time,
         };
+        self.last_time = log_time;
         self.writer
             .write_to_known_channel(&header, payload)
-            .map_err(|reason| self.error(reason))
+            .map_err(|reason| self.error(reason, log_time))
     }
 
     /// Writes the summary and closes the stream.
     pub fn finish(mut self) -> Result<(), RecordingError> {
         match self.writer.finish() {
             Ok(_) => Ok(()),
-            Err(reason) => Err(self.error(reason)),
+            Err(reason) => Err(self.error(reason, self.last_time)),
         }
     }
 }

@@ -9,7 +9,7 @@ use platoon_launch::{Hosting, LaunchOptions};
 use platoon_messages::topics;
 use platoon_model::run::RunSpec;
 use platoon_nodes::bus::check_vehicles_per_process;
-use platoon_nodes::clock::ClockOptions;
+use platoon_nodes::clock::{self, ClockOptions};
 
 use super::bus::BusArgs;
 use crate::output;
@@ -36,9 +36,9 @@ pub struct Args {
     /// Seconds a step may wait for its states before the run fails.
     #[arg(long, default_value_t = 10.0)]
     step_timeout: f64,
-    /// Seconds every node has to join.
-    #[arg(long, default_value_t = 60.0)]
-    startup_timeout: f64,
+    /// Seconds every node has to join [default: 60 + 0.005 per vehicle].
+    #[arg(long)]
+    startup_timeout: Option<f64>,
     #[command(flatten)]
     bus: BusArgs,
     /// Print the summary as one JSON object.
@@ -106,13 +106,17 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             .clone()
             .unwrap_or_else(|| default_recording(&run))
     });
+    let startup_timeout = match args.startup_timeout {
+        Some(seconds) => timeout("startup-timeout", seconds)?,
+        None => clock::startup_timeout(scenario.vehicle_count()),
+    };
     let options = LaunchOptions {
         hosting: args.hosting,
         record,
         bus: args.bus.options(None)?,
         clock: ClockOptions {
             expect_recorder: false,
-            startup_timeout: timeout("startup-timeout", args.startup_timeout)?,
+            startup_timeout,
             step_timeout: timeout("step-timeout", args.step_timeout)?,
         },
         executable: std::env::current_exe()?,
