@@ -648,3 +648,39 @@ fn a_rogue_answer_on_the_roster_key_does_not_stop_a_node() {
     assert_eq!(state_payloads(&recording).len(), 3);
     drop(rogue);
 }
+
+#[test]
+fn four_thousand_vehicles_with_the_recorder_start_within_twenty_seconds() {
+    // Once past 60 s (and 1.46 GB) in `tasks` with the recorder, and failing
+    // with a 120 s timeout in `workers:2`: every vehicle held four Zenoh
+    // subscriptions and answered every 20 ms Hello. Now one host per session
+    // and backed-off Hellos; 10 000 vehicles are in the scale benchmark.
+    let dir = temp();
+    for hosting in ["tasks", "workers:2"] {
+        let recording = dir
+            .path()
+            .join(format!("{}.mcap", hosting.replace(':', "-")));
+        let output = platoon(&with_sets(
+            "launch",
+            &[
+                "vehicles=4000",
+                "ring_length=40000",
+                "duration=1",
+                "warmup=0",
+            ],
+            &[
+                "--hosting",
+                hosting,
+                "--startup-timeout",
+                "20",
+                "--record",
+                path_str(&recording),
+            ],
+        ));
+        assert!(output.status.success(), "{hosting}: {}", stderr(&output));
+        assert_eq!(json(&output)["vehicles"], 4000);
+        let states = state_payloads(&recording);
+        assert_eq!(states.len(), 4000);
+        assert!(states.values().all(|s| s.len() == 11), "{hosting}");
+    }
+}

@@ -1,10 +1,12 @@
-//! The platoon nodes on Zenoh: vehicle, clock, recorder and worker.
+//! The platoon nodes on Zenoh: vehicles (on a [`host`]), clock, recorder
+//! and worker.
 //!
 //! Every node of a run shares the same key expressions
 //! (`platoon_messages::topics`), codec and session set-up ([`bus`]). The
-//! clock is an async loop; the vehicle and the recorder are I/O-free state
-//! machines that their subscription callbacks drive (a step is microseconds
-//! of work, less than a hand-over to a task would cost). The lockstep:
+//! clock is an async loop; a host (the vehicles of one session) and the
+//! recorder are I/O-free state machines that their subscription callbacks
+//! drive (a step is microseconds of work, less than a hand-over to a task
+//! would cost). The lockstep:
 //!
 //! 1. The clock serves the run's spec (scenario and roster) on a queryable,
 //!    so a node started anywhere fetches it by run id alone.
