@@ -256,8 +256,9 @@ fn a_killed_vehicle_stops_the_run_and_leaves_a_readable_recording() {
 #[test]
 fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
     let endpoint = free_endpoint();
-    // Long enough (36 000 steps) that the client below joins mid-run.
-    let sets = ["duration=3600", "warmup=10", "vehicles=20"];
+    // Long enough (72 000 steps, about 6 s of this test build) that the
+    // client below joins mid-run.
+    let sets = ["duration=7200", "warmup=10", "vehicles=20"];
     let child = Command::new(env!("CARGO_BIN_EXE_platoon"))
         .args(with_sets(
             "launch",
@@ -308,6 +309,10 @@ fn malformed_payloads_on_the_bus_are_counted_not_fatal() {
             .await
             .expect("a state of the run within a minute")
             .unwrap();
+        // Undeclared before the garbage: its queue (Zenoh's bounded FIFO) is
+        // no longer read, and once full it would block the delivery of the
+        // run's states and of this client's own puts.
+        drop(states);
         for key in [
             "platoon/garbage-test/vehicle/3/state",
             "platoon/garbage-test/clock",

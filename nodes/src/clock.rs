@@ -111,6 +111,7 @@ pub async fn run(
         lockstep: Lockstep::new(n),
         metrics: Metrics::new(spec.roster.ring(), spec.scenario.warmup),
         malformed: Malformed::default(),
+        recorder_ready: false,
         recorder_left: false,
     };
     tokio::pin!(cancel);
@@ -174,7 +175,8 @@ struct Clock<'a> {
     lockstep: Lockstep,
     metrics: Metrics,
     malformed: Malformed,
-    /// The recorder's token vanished.
+    /// The recorder answered the handshake, and its token vanished.
+    recorder_ready: bool,
     recorder_left: bool,
 }
 
@@ -242,6 +244,7 @@ impl Clock<'_> {
                 event = self.inbox.recv() => match event {
                     Some(Event::State(s)) => self.lockstep.receive(&s, 0),
                     Some(Event::Ready(node)) => {
+                        self.recorder_ready |= node == RECORDER_NODE;
                         expected.remove(&node);
                     }
                     Some(Event::Left(node)) => self.recorder_left |= node == RECORDER_NODE,
@@ -335,12 +338,12 @@ impl Clock<'_> {
         }
     }
 
-    /// Waits, at most [`FAREWELL`], for the recorder the run waited for to
-    /// leave. Nodes started by hand connect to the clock, so it may be what
+    /// Waits, at most [`FAREWELL`], for the recorder the run waited for
+    /// (and that answered the handshake) to leave. Nodes started by hand connect to the clock, so it may be what
     /// routes the last states to the recorder: closing at once could drop
     /// them while Stop, published on another thread, got through.
     async fn see_the_recorder_off(&mut self) {
-        if !self.options.expect_recorder || self.recorder_left {
+        if !self.options.expect_recorder || !self.recorder_ready || self.recorder_left {
             return;
         }
         let left = async {
