@@ -54,6 +54,12 @@ pub fn bad_input(error: impl std::fmt::Display) -> anyhow::Error {
     BadInput(error.to_string()).into()
 }
 
+/// mimalloc rather than the system allocator: with 10 000 vehicles the
+/// lockstep waits on loads of Zenoh's per-key structures, and mimalloc's
+/// placement made it 1.4 times faster (docs/performance.md, scale).
+#[global_allocator]
+static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
