@@ -339,9 +339,10 @@ impl Clock<'_> {
     }
 
     /// Waits, at most [`FAREWELL`], for the recorder the run waited for
-    /// (and that answered the handshake) to leave. Nodes started by hand connect to the clock, so it may be what
-    /// routes the last states to the recorder: closing at once could drop
-    /// them while Stop, published on another thread, got through.
+    /// (and that answered the handshake) to leave. Nodes started by hand
+    /// connect to the clock, so it may be what routes the last states to
+    /// the recorder: closing at once could drop them while Stop, published
+    /// on another thread, got through.
     async fn see_the_recorder_off(&mut self) {
         if !self.options.expect_recorder || !self.recorder_ready || self.recorder_left {
             return;
