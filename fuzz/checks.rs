@@ -7,7 +7,7 @@
 
 use std::path::Path;
 
-use platoon_messages::{codec, Control, Ready, Tick, VehicleState};
+use platoon_messages::{codec, Command, Control, Observation, Ready, Tick, VehicleState};
 use platoon_model::roster::Roster;
 use platoon_model::run::RunSpec;
 use platoon_model::scenario::Scenario;
@@ -44,6 +44,8 @@ pub fn check_bus_message(bytes: &[u8]) {
     round_trip::<Tick>(bytes);
     round_trip::<Control>(bytes);
     round_trip::<Ready>(bytes);
+    round_trip::<Command>(bytes);
+    round_trip::<Observation>(bytes);
     // The roster query's answer: decoding is enough (its floats may be
     // NaN, which compare unequal, and maps reorder).
     let _ = codec::decode::<RunSpec>(bytes);

@@ -65,6 +65,13 @@ pub fn summary(summary: &Summary, json: bool) -> anyhow::Result<()> {
         r.lv2,
         r.pv
     );
+    if !summary.external.is_empty() {
+        let ids: Vec<String> = summary.external.iter().map(u32::to_string).collect();
+        outln!(
+            "external     {}  (commands from controllers outside)",
+            ids.join(", ")
+        );
+    }
     outln!(
         "simulated    {} s in {} steps",
         summary.duration,

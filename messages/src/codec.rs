@@ -54,7 +54,7 @@ pub fn decode<T: DeserializeOwned>(bytes: &[u8]) -> Result<T, DecodeError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{Control, Tick, VehicleState};
+    use crate::{Command, Control, Observation, Tick, VehicleState};
 
     #[test]
     fn state_has_the_documented_byte_layout() {
@@ -75,6 +75,55 @@ mod tests {
         assert_eq!(&bytes[28..36], &33.3f64.to_le_bytes());
         assert_eq!(&bytes[36..44], &(-5.0f64).to_le_bytes());
         assert_eq!(decode::<VehicleState>(&bytes).unwrap(), state);
+    }
+
+    #[test]
+    fn observation_and_command_have_the_documented_byte_layouts() {
+        let observation = Observation {
+            id: 3,
+            step: 11,
+            t: 1.1,
+            x: 40.0,
+            v: 9.5,
+            a: -0.25,
+            gap: 12.0,
+            predecessor_v: 10.0,
+            predecessor_a: 0.5,
+            has_leader: true,
+            leader_v: 11.0,
+            leader_a: 0.125,
+            leader_distance: 60.0,
+            leader_places: 2,
+            has_gap_behind: false,
+            gap_behind: 0.0,
+        };
+        let bytes = encode(&observation);
+        assert_eq!(bytes.len(), Observation::ENCODED_LEN);
+        let f64_at = |at: usize| f64::from_le_bytes(bytes[at..at + 8].try_into().unwrap());
+        assert_eq!(&bytes[0..4], &3u32.to_le_bytes());
+        assert_eq!(&bytes[4..12], &11u64.to_le_bytes());
+        let floats: Vec<f64> = (0..7).map(|i| f64_at(12 + 8 * i)).collect();
+        assert_eq!(floats, [1.1, 40.0, 9.5, -0.25, 12.0, 10.0, 0.5]);
+        assert_eq!(bytes[68], 1);
+        assert_eq!((f64_at(69), f64_at(77), f64_at(85)), (11.0, 0.125, 60.0));
+        assert_eq!(&bytes[93..97], &2u32.to_le_bytes());
+        assert_eq!(bytes[97], 0);
+        assert_eq!(f64_at(98), 0.0);
+        assert_eq!(decode::<Observation>(&bytes).unwrap(), observation);
+        // A flag other than 0 or 1 is malformed.
+        let mut flag = bytes.clone();
+        flag[68] = 2;
+        assert!(decode::<Observation>(&flag).is_err());
+
+        let command = Command {
+            step: 11,
+            acceleration: -1.5,
+        };
+        let bytes = encode(&command);
+        assert_eq!(bytes.len(), 16);
+        assert_eq!(&bytes[0..8], &11u64.to_le_bytes());
+        assert_eq!(&bytes[8..16], &(-1.5f64).to_le_bytes());
+        assert_eq!(decode::<Command>(&bytes).unwrap(), command);
     }
 
     #[test]

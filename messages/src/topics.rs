@@ -21,6 +21,16 @@ pub fn vehicle_state(run: &str, id: u32) -> String {
     format!("platoon/{run}/vehicle/{id}/state")
 }
 
+/// What an external vehicle's law would see: `platoon/<run>/vehicle/<id>/observation`.
+pub fn observation(run: &str, id: u32) -> String {
+    format!("platoon/{run}/vehicle/{id}/observation")
+}
+
+/// An external controller's commands: `platoon/<run>/vehicle/<id>/command`.
+pub fn command(run: &str, id: u32) -> String {
+    format!("platoon/{run}/vehicle/{id}/command")
+}
+
 /// All vehicles' states: `platoon/<run>/vehicle/*/state`.
 pub fn all_vehicle_states(run: &str) -> String {
     format!("platoon/{run}/vehicle/*/state")
@@ -29,6 +39,11 @@ pub fn all_vehicle_states(run: &str) -> String {
 /// The roster, for late joiners and tools: `platoon/<run>/roster`.
 pub fn roster(run: &str) -> String {
     format!("platoon/{run}/roster")
+}
+
+/// The roster as JSON, for clients in any language: `platoon/<run>/roster/json`.
+pub fn roster_json(run: &str) -> String {
+    format!("platoon/{run}/roster/json")
 }
 
 /// Run control: `platoon/<run>/control`.
@@ -53,9 +68,19 @@ pub fn alive(run: &str, node: &str) -> String {
 
 /// The vehicle id in a state key, if `key` is one of `run`'s state keys.
 pub fn vehicle_of_state_key(run: &str, key: &str) -> Option<u32> {
+    vehicle_of_key(run, key, "state")
+}
+
+/// The vehicle id in a command key, if `key` is one of `run`'s command keys.
+pub fn vehicle_of_command_key(run: &str, key: &str) -> Option<u32> {
+    vehicle_of_key(run, key, "command")
+}
+
+/// The id in `platoon/<run>/vehicle/<id>/<topic>`.
+fn vehicle_of_key(run: &str, key: &str, topic: &str) -> Option<u32> {
     let rest = key.strip_prefix("platoon/")?.strip_prefix(run)?;
-    let id = rest.strip_prefix("/vehicle/")?.strip_suffix("/state")?;
-    id.parse().ok()
+    let id = rest.strip_prefix("/vehicle/")?.strip_suffix(topic)?;
+    id.strip_suffix('/')?.parse().ok()
 }
 
 /// The longest run id.
@@ -97,6 +122,13 @@ mod tests {
             vehicle_of_state_key("r1", "platoon/r1/vehicle/x/state"),
             None
         );
+        assert_eq!(
+            vehicle_of_state_key("r1", "platoon/r1/vehicle/4xstate"),
+            None
+        );
+        assert_eq!(observation("r1", 4), "platoon/r1/vehicle/4/observation");
+        assert_eq!(vehicle_of_command_key("r1", &command("r1", 4)), Some(4));
+        assert_eq!(vehicle_of_command_key("r1", &vehicle_state("r1", 4)), None);
         assert!(is_valid_run_id("ring-20261212.1"));
         assert!(!is_valid_run_id("a/b"));
         assert!(!is_valid_run_id("*"));

@@ -210,14 +210,31 @@ pub(crate) async fn on_departure(
     key: String,
     departed: impl Fn(&str) + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    on_presence(session, key, false, move |key, alive| {
+        if !alive {
+            departed(key)
+        }
+    })
+    .await
+}
+
+/// Watches liveliness tokens under `key`: `changed(key, alive)` hears each
+/// token that appears (with `history`, also those already there) and each
+/// that disappears.
+pub(crate) async fn on_presence(
+    session: &Session,
+    key: String,
+    history: bool,
+    changed: impl Fn(&str, bool) + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
     session
         .liveliness()
         .declare_subscriber(key)
+        .history(history)
         .callback(move |sample: Sample| {
-            if sample.kind() == SampleKind::Delete {
-                let key = sample.key_expr().as_str();
-                contain(key, || departed(key));
-            }
+            let key = sample.key_expr().as_str();
+            let alive = sample.kind() == SampleKind::Put;
+            contain(key, || changed(key, alive));
         })
         .await
         .map_err(zerr)

@@ -19,7 +19,7 @@ use tokio::sync::mpsc;
 use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
-use crate::bus::{forward, lockstep_publisher, on_departure, zerr};
+use crate::bus::{forward, lockstep_publisher, on_presence, zerr};
 use crate::{vehicle_node, Malformed, RECORDER_NODE};
 
 /// How patient the clock is.
@@ -31,6 +31,9 @@ pub struct ClockOptions {
     pub startup_timeout: Duration,
     /// How long a step may wait for its states before the run fails.
     pub step_timeout: Duration,
+    /// Outside observers (liveliness tokens `alive/observer/<name>`) that
+    /// must be present before the first step.
+    pub observers: u32,
 }
 
 impl Default for ClockOptions {
@@ -39,6 +42,7 @@ impl Default for ClockOptions {
             expect_recorder: false,
             startup_timeout: Duration::from_secs(60),
             step_timeout: Duration::from_secs(10),
+            observers: 0,
         }
     }
 }
@@ -77,8 +81,16 @@ pub struct ClockReport {
 enum Event {
     State(VehicleState),
     Ready(String),
+    /// A node's liveliness token appeared (`observer/x`, `vehicle/3`).
+    Arrived(String),
     Left(String),
-    Malformed { key: String, what: String },
+    /// A node ended the run with an error (a host whose controller broke
+    /// the protocol).
+    Failed(String),
+    Malformed {
+        key: String,
+        what: String,
+    },
 }
 
 /// Runs the clock of `spec` on `session`. `progress` is told every finished
@@ -120,12 +132,13 @@ pub async fn run(
 }
 
 /// The clock's subscriptions: every vehicle's state, the ready answers,
-/// and the departures of the run's nodes, all into `events`.
+/// errors on run control, and the arrivals and departures of the run's
+/// nodes, all into `events`.
 async fn listen(
     session: &Session,
     run: &str,
     events: mpsc::UnboundedSender<Event>,
-) -> anyhow::Result<[zenoh::pubsub::Subscriber<()>; 3]> {
+) -> anyhow::Result<[zenoh::pubsub::Subscriber<()>; 4]> {
     let states = forward(
         session,
         topics::all_vehicle_states(run),
@@ -156,13 +169,27 @@ async fn listen(
         },
     )
     .await?;
+    // Its own Hello, Start and Stop come back here too: only an Error counts.
+    let failures = forward(
+        session,
+        topics::control(run),
+        events.clone(),
+        |_, payload| match codec::decode::<Control>(payload) {
+            Ok(Control::Error { message }) => Some(Event::Failed(message)),
+            _ => None,
+        },
+    )
+    .await?;
     let prefix = topics::alive(run, "");
-    let presence = on_departure(session, topics::alive_all(run), move |key| {
+    let presence = on_presence(session, topics::alive_all(run), true, move |key, alive| {
         let node = key.strip_prefix(&prefix).unwrap_or("?").to_string();
-        let _ = events.send(Event::Left(node));
+        let _ = events.send(match alive {
+            true => Event::Arrived(node),
+            false => Event::Left(node),
+        });
     })
     .await?;
-    Ok([states, ready, presence])
+    Ok([states, ready, failures, presence])
 }
 
 /// The clock of one run while it steps.
@@ -221,21 +248,21 @@ impl Clock<'_> {
         if self.options.expect_recorder {
             expected.insert(RECORDER_NODE.to_string());
         }
+        let mut observers = BTreeSet::new();
+        let wanted = self.options.observers as usize;
         let timeout = self.options.startup_timeout;
         let started = Instant::now();
         // Every Hello makes every vehicle answer, so Hellos back off: an
         // answer storm must not outgrow the time it takes to deliver.
         let mut pause = HELLO_FIRST;
         let mut hello = tokio::time::Instant::now();
-        while !(expected.is_empty() && self.lockstep.complete()) {
+        while !(expected.is_empty() && self.lockstep.complete() && observers.len() >= wanted) {
             tokio::select! {
                 biased;
                 why = cancel.as_mut() => bail!("interrupted by {why} during the handshake"),
                 _ = tokio::time::sleep_until(hello) => {
                     if started.elapsed() > timeout {
-                        let missing: Vec<_> = expected.iter().take(10).cloned().collect();
-                        let missing = missing.join(", ");
-                        bail!("handshake timed out after {timeout:?}: no answer from {missing}");
+                        bail!("handshake timed out after {timeout:?}: {}", self.missing(&expected, observers.len()));
                     }
                     self.publish(&self.control, &Control::Hello).await?;
                     hello = tokio::time::Instant::now() + pause;
@@ -247,7 +274,15 @@ impl Clock<'_> {
                         self.recorder_ready |= node == RECORDER_NODE;
                         expected.remove(&node);
                     }
-                    Some(Event::Left(node)) => self.recorder_left |= node == RECORDER_NODE,
+                    Some(Event::Arrived(node)) if node.starts_with(OBSERVER) => {
+                        observers.insert(node);
+                    }
+                    Some(Event::Arrived(_)) => {}
+                    Some(Event::Left(node)) => {
+                        self.recorder_left |= node == RECORDER_NODE;
+                        observers.remove(&node);
+                    }
+                    Some(Event::Failed(message)) => bail!("{message}"),
                     Some(Event::Malformed { key, what }) => self.malformed.note("the clock", &key, &what),
                     None => bail!("the session closed"),
                 }
@@ -279,10 +314,21 @@ impl Clock<'_> {
                 event = tokio::time::timeout_at(deadline, self.inbox.recv()) => event,
             };
             match event {
-                Err(_) => bail!(
-                    "step {next}: no state from vehicle(s) {:?} within {timeout:?}",
-                    self.lockstep.missing()
-                ),
+                Err(_) => {
+                    let missing = self.lockstep.missing();
+                    let external: Vec<usize> = missing
+                        .iter()
+                        .copied()
+                        .filter(|&i| self.spec.roster.vehicles[i].external)
+                        .collect();
+                    let controllers = match external.as_slice() {
+                        [] => String::new(),
+                        ids => format!(
+                            " (external {ids:?}: no command for step {k} from the controller)"
+                        ),
+                    };
+                    bail!("step {next}: no state from vehicle(s) {missing:?} within {timeout:?}{controllers}")
+                }
                 Ok(Some(Event::State(s))) => self.lockstep.receive(&s, next),
                 // A recorder the run does not wait for may come and go.
                 // `vehicle/3`, or a host's `vehicles/0-99`.
@@ -293,8 +339,18 @@ impl Clock<'_> {
                     self.recorder_left |= node == RECORDER_NODE;
                     bail!("{} left the run at step {next}", node.replace('/', " "))
                 }
+                Ok(Some(Event::Left(node))) if node.starts_with(CONTROLLER) => {
+                    let id = &node[CONTROLLER.len()..];
+                    bail!("the controller of vehicle {id} left the run at step {next}")
+                }
+                Ok(Some(Event::Left(node))) if node.starts_with(OBSERVER) => tracing::warn!(
+                    "{} left the run at step {next} (it quit, or Zenoh closed a link that \
+                     could not keep up with the lockstep)",
+                    node.replace('/', " ")
+                ),
                 Ok(Some(Event::Left(node))) => self.recorder_left |= node == RECORDER_NODE,
-                Ok(Some(Event::Ready(_))) => {}
+                Ok(Some(Event::Failed(message))) => bail!("{message}"),
+                Ok(Some(Event::Ready(_) | Event::Arrived(_))) => {}
                 Ok(Some(Event::Malformed { key, what })) => {
                     self.malformed.note("the clock", &key, &what)
                 }
@@ -302,6 +358,29 @@ impl Clock<'_> {
             }
         }
         Ok(())
+    }
+
+    /// Who the handshake still waits for, at most ten of them.
+    fn missing(&self, expected: &BTreeSet<String>, observers: usize) -> String {
+        let mut missing: Vec<String> = expected
+            .iter()
+            .take(10)
+            .map(|node| {
+                let external = node
+                    .strip_prefix("vehicle/")
+                    .and_then(|id| id.parse::<usize>().ok())
+                    .is_some_and(|id| self.spec.roster.vehicles[id].external);
+                match external {
+                    true => format!("{node} (external: no command from its controller for its step-0 observation)"),
+                    false => node.clone(),
+                }
+            })
+            .collect();
+        let wanted = self.options.observers as usize;
+        if observers < wanted {
+            missing.push(format!("observers ({observers} of {wanted} present)"));
+        }
+        format!("no answer from {}", missing.join(", "))
     }
 
     async fn publish(
@@ -359,6 +438,13 @@ impl Clock<'_> {
         }
     }
 }
+
+/// The liveliness token of an outside observer: `alive/observer/<name>`.
+pub const OBSERVER: &str = "observer/";
+
+/// The liveliness token of an external vehicle's controller:
+/// `alive/controller/<id>`.
+pub const CONTROLLER: &str = "controller/";
 
 /// The pause after the first Hello; each next one doubles, up to
 /// [`HELLO_LAST`].

@@ -19,13 +19,13 @@
 //! publishing: inside one session a publication runs its subscribers'
 //! callbacks on the spot, and another host's callback may publish back.
 
-use std::collections::BTreeSet;
+use std::collections::{BTreeMap, BTreeSet};
 use std::sync::mpsc as std_mpsc;
 use std::sync::{Arc, Mutex, Weak};
 
 use anyhow::Context;
 
-use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
+use platoon_messages::{codec, topics, Command, Control, Observation, Ready, Tick, VehicleState};
 use platoon_model::run::RunSpec;
 use platoon_model::Kinematics;
 use tokio::sync::watch;
@@ -40,10 +40,18 @@ use crate::{declare_presence, vehicle_node, Ended, Malformed};
 #[derive(Debug)]
 enum Event {
     State(VehicleState),
+    /// An external controller's command for vehicle `id`.
+    Command {
+        id: u32,
+        command: Command,
+    },
     Tick(Tick),
     Control(Control),
     ClockLeft,
-    Malformed { key: String, what: String },
+    Malformed {
+        key: String,
+        what: String,
+    },
 }
 
 /// Decodes a sample of the run (`run`) by its key; a state must carry the
@@ -59,6 +67,10 @@ fn decode_event(run: &str, key: &str, payload: &[u8]) -> Event {
             Ok(state) => malformed(format!("a state of vehicle {} on {key}", state.id)),
             Err(e) => malformed(e.to_string()),
         }
+    } else if let Some(id) = topics::vehicle_of_command_key(run, key) {
+        codec::decode(payload)
+            .map(|command| Event::Command { id, command })
+            .unwrap_or_else(|e| malformed(e.to_string()))
     } else if key.ends_with("/clock") {
         codec::decode(payload)
             .map(Event::Tick)
@@ -76,8 +88,13 @@ struct Answer {
     /// States to publish, with the index of the hosted vehicle (step 0 on
     /// Hello, step k+1 after tick k).
     states: Vec<(usize, VehicleState)>,
+    /// Observations to publish for hosted external vehicles (indices).
+    observations: Vec<(usize, Observation)>,
     /// Hosted vehicles (indices) to tell the clock are ready.
     ready: Vec<usize>,
+    /// A controller broke the protocol: the run fails, and every node is
+    /// told why.
+    failure: Option<String>,
     /// The run ended for the host.
     ended: Option<Ended>,
 }
@@ -92,6 +109,8 @@ struct Host {
     readers: Vec<Vec<u32>>,
     /// Hosted vehicles that may be able to step.
     pending: Vec<usize>,
+    /// The hosted external vehicles: id to index.
+    external: BTreeMap<u32, usize>,
     /// "vehicle 3" or "vehicles 0-99", for logs.
     name: String,
     malformed: Malformed,
@@ -117,11 +136,18 @@ impl Host {
             [first, .., last] => format!("vehicles {first}-{last}"),
             [] => "no vehicles".into(),
         };
+        let external = vehicles
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| v.is_external())
+            .map(|(i, v)| (v.id(), i))
+            .collect();
         let mut host = Host {
             shared,
             vehicles,
             readers,
             pending: Vec::new(),
+            external,
             name,
             malformed: Malformed::default(),
         };
@@ -165,7 +191,26 @@ impl Host {
                 // Popped from the back: the lowest index steps first.
                 self.pending.extend((0..self.vehicles.len()).rev());
             }
+            Event::Command { id, command } => match self.external.get(&id) {
+                Some(&i) => match self.vehicles[i].command(command) {
+                    Ok(()) => self.pending.push(i),
+                    Err(why) => {
+                        answer.ended = Some(Ended::Aborted(why.clone()));
+                        answer.failure = Some(why);
+                    }
+                },
+                None => self.malformed.note(
+                    &self.name,
+                    "command",
+                    &format!("a command for vehicle {id}, not an external vehicle it hosts"),
+                ),
+            },
             Event::Control(Control::Hello) => {
+                for &i in self.external.values() {
+                    if let Some(observation) = self.vehicles[i].observe_again(&self.shared) {
+                        answer.observations.push((i, observation));
+                    }
+                }
                 for (i, vehicle) in self.vehicles.iter().enumerate() {
                     if let Some((state, ready)) = vehicle.hello(&self.shared) {
                         answer.states.push((i, state));
@@ -183,19 +228,32 @@ impl Host {
             Event::ClockLeft => answer.ended = Some(self.clock_left()),
             Event::Malformed { key, what } => self.malformed.note(&self.name, &key, &what),
         }
-        self.settle(&mut answer.states);
+        self.settle(&mut answer);
         answer
     }
 
     /// Steps every vehicle that can, and those that then can, until none
-    /// can; their new states go into `out` and to their hosted readers.
-    fn settle(&mut self, out: &mut Vec<(usize, VehicleState)>) {
+    /// can; their new states go into the answer and to their hosted
+    /// readers. An external vehicle that holds the states of its step is
+    /// observed first.
+    fn settle(&mut self, answer: &mut Answer) {
         while let Some(i) = self.pending.pop() {
-            let Some(state) = self.vehicles[i].try_step(&self.shared) else {
+            let vehicle = &mut self.vehicles[i];
+            let external = vehicle.is_external();
+            if external {
+                if let Some(observation) = vehicle.observe(&self.shared) {
+                    answer.observations.push((i, observation));
+                }
+            }
+            let Some(state) = vehicle.try_step(&self.shared) else {
                 continue;
             };
             self.deliver(state.id, state.step, Kinematics::from(&state));
-            out.push((i, state));
+            if external {
+                // Its next observation may be due at once.
+                self.pending.push(i);
+            }
+            answer.states.push((i, state));
         }
     }
 
@@ -220,7 +278,11 @@ struct Node {
     /// its route (a `put` on the session matched the key against every
     /// resource, N of them, each time).
     publishers: Vec<Publisher<'static>>,
+    /// Each hosted external vehicle's observation publisher, by index.
+    observers: BTreeMap<usize, Publisher<'static>>,
     ready: Publisher<'static>,
+    /// Run control, for a controller's failure (only with external vehicles).
+    control: Option<Publisher<'static>>,
     /// Each hosted vehicle's `Ready`, encoded once.
     ready_messages: Vec<Vec<u8>>,
     ended: watch::Sender<Option<Ended>>,
@@ -267,6 +329,17 @@ impl Node {
     }
 
     fn publish(&self, answer: &Answer) -> zenoh::Result<()> {
+        // The controllers' round trips are on the critical path: first.
+        for (i, observation) in &answer.observations {
+            self.observers[i].put(codec::encode(observation)).wait()?;
+        }
+        if let (Some(message), Some(control)) = (&answer.failure, &self.control) {
+            tracing::error!("{message}");
+            let message = message.clone();
+            control
+                .put(codec::encode(&Control::Error { message }))
+                .wait()?;
+        }
         for (i, state) in &answer.states {
             self.publishers[*i].put(codec::encode(state)).wait()?;
         }
@@ -284,16 +357,30 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
     let run = spec.run.clone();
     let host = Host::new(spec, &ids)?;
     let outside = host.outside_reads();
+    let external = host.external.clone();
     let mut publishers = Vec::with_capacity(ids.len());
     for &id in &ids {
         publishers.push(lockstep_publisher(&session, topics::vehicle_state(&run, id)).await?);
     }
+    let mut observers = BTreeMap::new();
+    for (&id, &i) in &external {
+        observers.insert(
+            i,
+            lockstep_publisher(&session, topics::observation(&run, id)).await?,
+        );
+    }
+    let control = match external.is_empty() {
+        true => None,
+        false => Some(lockstep_publisher(&session, topics::control(&run)).await?),
+    };
     let (ended, mut end) = watch::channel(None);
     let (hello_answers, answers) = std_mpsc::channel();
     let node = Arc::new(Node {
         host: Mutex::new(host),
         publishers,
+        observers,
         ready: lockstep_publisher(&session, topics::ready(&run)).await?,
+        control,
         ready_messages: ids
             .iter()
             .map(|&id| {
@@ -309,6 +396,7 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
     let topics = outside
         .iter()
         .map(|&j| topics::vehicle_state(&run, j))
+        .chain(external.keys().map(|&id| topics::command(&run, id)))
         .chain([topics::clock(&run), topics::control(&run)]);
     let mut subscriptions = Vec::new();
     for key in topics {
@@ -364,6 +452,7 @@ fn answer_hellos(node: Weak<Node>, answers: std_mpsc::Receiver<Answer>) -> anyho
 mod tests {
     use super::*;
     use platoon_model::scenario::Scenario;
+    use platoon_model::step::Driver;
 
     fn spec(vehicles: u32) -> Arc<RunSpec> {
         let scenario = Scenario {
@@ -459,6 +548,76 @@ mod tests {
             later += host.handle(state(&spec, j, 1)).states.len();
         }
         assert_eq!(later, 3 - expected.len());
+    }
+
+    #[test]
+    fn an_external_vehicle_steps_with_its_controllers_command_and_refuses_bad_ones() {
+        let scenario = Scenario {
+            vehicles: Some(10),
+            duration: 0.3,
+            warmup: 0.0,
+            external: vec![4],
+            ..Scenario::default()
+        };
+        scenario.validate().unwrap();
+        let spec = Arc::new(RunSpec::new("t", scenario.clone(), ""));
+        let ids: Vec<u32> = (0..10).collect();
+        let mut host = Host::new(spec.clone(), &ids).unwrap();
+        // Hello: the step-0 observation, every vehicle ready but 4; again
+        // on the next Hello while its command has not come.
+        for _ in 0..2 {
+            let hello = host.handle(Event::Control(Control::Hello));
+            assert_eq!(hello.observations.len(), 1);
+            let (i, observation) = hello.observations[0];
+            assert_eq!((i, observation.id, observation.step), (4, 4, 0));
+            assert!(!hello.ready.contains(&4) && hello.ready.len() == 9);
+        }
+        let command = |step, acceleration| Event::Command {
+            id: 4,
+            command: Command { step, acceleration },
+        };
+        host.handle(command(0, 0.25));
+        // A repeat during the handshake is no error; now 4 is ready too.
+        assert_eq!(host.handle(command(0, 0.25)).failure, None);
+        let hello = host.handle(Event::Control(Control::Hello));
+        assert!(hello.observations.is_empty() && hello.ready.len() == 10);
+        // Tick 0: 4 steps with the command, exactly as the update would.
+        let tick = host.handle(Event::Tick(Tick { step: 0, t: 0.0 }));
+        let state = tick.states.iter().find(|(_, s)| s.id == 4).unwrap().1;
+        let shared = &host.shared;
+        let driver = Driver::new(&spec.roster.vehicles[4]);
+        let own = shared.rule.apply(&driver, 0, shared.initial[4], 0.25);
+        assert_eq!(
+            (state.step, state.x, state.v, state.a),
+            (1, own.x, own.v, own.a)
+        );
+        // Every step-1 state is hosted: the step-1 observation follows at
+        // once, with the situation the built-in law would get.
+        assert_eq!(tick.observations.len(), 1);
+        let observation = tick.observations[0].1;
+        assert_eq!((observation.step, observation.v), (1, own.v));
+        // Tick 1 waits for its command; a command for the wrong step, a
+        // second one or a NaN ends the run naming the vehicle and step.
+        let tick = host.handle(Event::Tick(Tick { step: 1, t: 0.1 }));
+        assert_eq!(tick.states.len(), 9);
+        let wrong = host.handle(command(3, 0.0));
+        assert_eq!(
+            wrong.failure.as_deref(),
+            Some("a command for vehicle 4 at step 3 while step 1 was due")
+        );
+        assert!(matches!(wrong.ended, Some(Ended::Aborted(_))));
+        let nan = host.handle(command(1, f64::NAN));
+        assert_eq!(
+            nan.failure.as_deref(),
+            Some("the command for vehicle 4 at step 1 is NaN (not finite)")
+        );
+        assert_eq!(host.handle(command(1, 0.0)).states.len(), 1);
+        let again = host.handle(command(1, 0.0));
+        // Vehicle 4 stepped with it: step 2 is due now.
+        assert_eq!(
+            again.failure.as_deref(),
+            Some("a command for vehicle 4 at step 1 while step 2 was due")
+        );
     }
 
     #[test]

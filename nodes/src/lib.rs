@@ -29,6 +29,7 @@
 
 pub mod bus;
 pub mod clock;
+pub mod controller;
 pub mod host;
 mod neighbours;
 pub mod playback;

@@ -11,14 +11,26 @@ use zenoh::Session;
 
 use crate::bus::zerr;
 
-/// Answers every query on the roster key with the encoded spec, for as long
-/// as the returned queryable lives.
+/// Answers every query on the roster key with the encoded spec, and on
+/// `roster/json` with [`RunSpec::to_json`], for as long as the returned
+/// queryables live.
 pub async fn serve(
     session: &Session,
     spec: &RunSpec,
+) -> anyhow::Result<[zenoh::query::Queryable<()>; 2]> {
+    let json = spec.to_json().to_string().into_bytes();
+    Ok([
+        answer(session, topics::roster(&spec.run), codec::encode(spec)).await?,
+        answer(session, topics::roster_json(&spec.run), json).await?,
+    ])
+}
+
+/// Answers every query on `key` with `payload`.
+async fn answer(
+    session: &Session,
+    key: String,
+    payload: Vec<u8>,
 ) -> anyhow::Result<zenoh::query::Queryable<()>> {
-    let payload = codec::encode(spec);
-    let key = topics::roster(&spec.run);
     session
         .declare_queryable(key.clone())
         .callback(move |query| {

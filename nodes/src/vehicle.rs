@@ -9,7 +9,8 @@
 use std::sync::Arc;
 
 use anyhow::Context;
-use platoon_messages::VehicleState;
+use platoon_messages::{Command, Observation, VehicleState};
+use platoon_model::laws::{CarFollowing, Situation};
 use platoon_model::ring::Ring;
 use platoon_model::run::RunSpec;
 use platoon_model::step::{Driver, StepRule};
@@ -46,6 +47,18 @@ pub(crate) struct Vehicle {
     tick: Option<u64>,
     neighbours: Neighbours,
     received: Received,
+    /// For a vehicle whose commands come from outside.
+    external: Option<External>,
+}
+
+/// What an external vehicle holds of the current step besides its state.
+#[derive(Default)]
+struct External {
+    /// The situation of the step observed (taken once per step: a lossy
+    /// link's draws happen as it is taken).
+    observed: Option<(u64, Situation)>,
+    /// The controller's command for the current step.
+    command: Option<f64>,
 }
 
 impl Vehicle {
@@ -64,7 +77,13 @@ impl Vehicle {
             tick: None,
             neighbours: Neighbours::new(entry.reads.clone(), depth),
             received: shared.rule.received(entry, &shared.initial),
+            external: entry.external.then(External::default),
         })
+    }
+
+    /// Whether its commands come from a controller outside.
+    pub(crate) fn is_external(&self) -> bool {
+        self.external.is_some()
     }
 
     pub(crate) fn id(&self) -> u32 {
@@ -92,20 +111,77 @@ impl Vehicle {
     }
 
     /// The answer to Hello before the start: its step-0 state, and whether
-    /// it is ready (it holds every step-0 state it reads).
+    /// it is ready (it holds every step-0 state it reads, and an external
+    /// vehicle its controller's step-0 command, which proves both links).
     pub(crate) fn hello(&self, shared: &Shared) -> Option<(VehicleState, bool)> {
         (self.step == 0).then(|| {
             let state = shared.spec.state_message(self.id(), 0, self.own);
-            (state, self.neighbours.complete(0))
+            let commanded = self.external.as_ref().is_none_or(|e| e.command.is_some());
+            (state, self.neighbours.complete(0) && commanded)
         })
     }
 
-    /// Steps to k+1 if it has tick k and every step-k state it reads; the
-    /// new state to publish.
-    pub(crate) fn try_step(&mut self, shared: &Shared) -> Option<VehicleState> {
-        if self.tick != Some(self.step) || !self.neighbours.complete(self.step) {
+    /// An external vehicle's observation of its current step, the first time
+    /// it holds every state of that step it reads.
+    pub(crate) fn observe(&mut self, shared: &Shared) -> Option<Observation> {
+        let step = self.step;
+        let fresh = match &self.external {
+            Some(e) => e.observed.is_none_or(|(seen, _)| seen != step),
+            None => false,
+        };
+        if !fresh || !self.neighbours.complete(step) {
             return None;
         }
+        let situation = self.situation(shared);
+        let external = self.external.as_mut().expect("external");
+        external.observed = Some((step, situation));
+        Some(self.observation(shared, &situation))
+    }
+
+    /// The step-0 observation again, while its command has not come (the
+    /// controller may have subscribed after it went out): Hello repeats it.
+    pub(crate) fn observe_again(&mut self, shared: &Shared) -> Option<Observation> {
+        let external = self.external.as_ref()?;
+        if self.step != 0 || external.command.is_some() {
+            return None;
+        }
+        match external.observed {
+            Some((0, situation)) => Some(self.observation(shared, &situation)),
+            _ => self.observe(shared),
+        }
+    }
+
+    /// The controller's command: it must be finite and for the current
+    /// step (a repeat of the step-0 command during the handshake is
+    /// ignored); `Err` says what is wrong.
+    pub(crate) fn command(&mut self, command: Command) -> Result<(), String> {
+        let (id, step) = (self.id(), self.step);
+        let Some(external) = self.external.as_mut() else {
+            return Err(format!("a command for vehicle {id}, which is not external"));
+        };
+        if !command.acceleration.is_finite() {
+            return Err(format!(
+                "the command for vehicle {id} at step {} is {} (not finite)",
+                command.step, command.acceleration
+            ));
+        }
+        match (command.step == step, external.command) {
+            (true, None) => external.command = Some(command.acceleration),
+            (true, Some(_)) if step == 0 && self.tick.is_none() => {}
+            (true, Some(_)) => {
+                return Err(format!("a second command for vehicle {id} at step {step}"))
+            }
+            (false, _) => {
+                return Err(format!(
+                    "a command for vehicle {id} at step {} while step {step} was due",
+                    command.step
+                ))
+            }
+        }
+        Ok(())
+    }
+
+    fn situation(&mut self, shared: &Shared) -> Situation {
         let (id, step, own) = (self.id(), self.step, self.own);
         let neighbours = &self.neighbours;
         let sensed = |j: u32| {
@@ -115,17 +191,46 @@ impl Vehicle {
                 neighbours.get(j, step).expect("complete")
             }
         };
-        self.own = shared.rule.step(
+        shared.rule.situation(
             &self.driver,
             &shared.ring,
             step,
             &mut self.received,
             sensed,
             |j, m| neighbours.get(j, m).expect("held for the delay"),
-        );
+        )
+    }
+
+    fn observation(&self, shared: &Shared, situation: &Situation) -> Observation {
+        let t = shared.spec.scenario.time(self.step);
+        situation.observation(self.id(), self.step, t, self.own)
+    }
+
+    /// Steps to k+1 if it has tick k and every step-k state it reads (and,
+    /// external, the command for step k); the new state to publish.
+    pub(crate) fn try_step(&mut self, shared: &Shared) -> Option<VehicleState> {
+        if self.tick != Some(self.step) || !self.neighbours.complete(self.step) {
+            return None;
+        }
+        let step = self.step;
+        let command = match &self.external {
+            None => {
+                let situation = self.situation(shared);
+                self.driver.law.acceleration(&situation)
+            }
+            Some(External {
+                observed: Some((seen, _)),
+                command: Some(command),
+            }) if *seen == step => *command,
+            Some(_) => return None,
+        };
+        self.own = shared.rule.apply(&self.driver, step, self.own, command);
         self.step += 1;
         self.tick = None;
-        Some(shared.spec.state_message(id, self.step, self.own))
+        if let Some(external) = &mut self.external {
+            external.command = None;
+        }
+        Some(shared.spec.state_message(self.id(), self.step, self.own))
     }
 }
 

@@ -21,6 +21,14 @@ pub struct Args {
     /// Override a key: `--set penetration=0.4`, `--set topology.kind=pf`.
     #[arg(long = "set", value_name = "KEY=VALUE")]
     sets: Vec<String>,
+    /// Leave these vehicles' commands to controllers outside (`3`, `3,7-9`):
+    /// the launch-file key `external`. The run waits for them.
+    #[arg(long, value_name = "IDS")]
+    external: Option<String>,
+    /// Outside observers (liveliness tokens `alive/observer/<name>`) to
+    /// wait for before the first step.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    observers: u32,
     /// Where the vehicle nodes run: tasks, workers:K or processes.
     #[arg(long, default_value = "tasks", value_parser = clap::value_parser!(Hosting))]
     hosting: Hosting,
@@ -99,7 +107,9 @@ pub fn timeout(key: &str, seconds: f64) -> anyhow::Result<Duration> {
 }
 
 pub fn main(args: Args) -> anyhow::Result<()> {
-    let (scenario, launch_file) = super::load_scenario(&args.file, &args.sets)?;
+    let mut sets = args.sets.clone();
+    sets.extend(args.external.iter().map(|ids| format!("external={ids}")));
+    let (scenario, launch_file) = super::load_scenario(&args.file, &sets)?;
     let run = run_id(args.run.as_deref(), &scenario.name)?;
     let record = (!args.no_record).then(|| {
         args.record
@@ -118,6 +128,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             expect_recorder: false,
             startup_timeout,
             step_timeout: timeout("step-timeout", args.step_timeout)?,
+            observers: args.observers,
         },
         executable: std::env::current_exe()?,
     };

@@ -49,6 +49,9 @@ enum Node {
         recorder: bool,
         #[arg(long, default_value_t = 10.0)]
         step_timeout: f64,
+        /// Outside observers to wait for before the first step.
+        #[arg(long, value_name = "N", default_value_t = 0)]
+        observers: u32,
         #[arg(long)]
         json: bool,
         #[command(flatten)]
@@ -103,6 +106,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                 sets,
                 recorder,
                 step_timeout,
+                observers,
                 json,
                 common,
             } => {
@@ -114,6 +118,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                     expect_recorder: recorder,
                     startup_timeout: super::launch::timeout("patience", common.patience)?,
                     step_timeout: super::launch::timeout("step-timeout", step_timeout)?,
+                    observers,
                 };
                 let progress = output::Progress::new(
                     spec.scenario.steps(),

@@ -86,6 +86,13 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
         r.lv2,
         r.pv
     );
+    if !s.external.is_empty() {
+        let ids: Vec<String> = s.external.iter().map(u32::to_string).collect();
+        outln!(
+            "external     {}  (commands from controllers outside)",
+            ids.join(", ")
+        );
+    }
     if total > 0 {
         outln!(
             "messages     {total} from t = {} s to {} s",
@@ -169,7 +176,7 @@ pub fn analyze_command(args: AnalyzeArgs) -> anyhow::Result<()> {
     }
     if args.per_vehicle {
         outln!(
-            "\n{:>4} {:<5} {:>10} {:>12} {:>10} {:>9}",
+            "\n{:>4} {:<5} {:>10} {:>12} {:>10} {:>9}  driver",
             "id",
             "role",
             "speed m/s",
@@ -185,13 +192,17 @@ pub fn analyze_command(args: AnalyzeArgs) -> anyhow::Result<()> {
             .zip(&analysis.per_vehicle)
         {
             outln!(
-                "{:>4} {:<5} {:>10.3} {:>12} {:>10} {:>9.3}",
+                "{:>4} {:<5} {:>10.3} {:>12} {:>10} {:>9.3}  {}",
                 vehicle.id,
                 vehicle.role.name(),
                 f.mean_speed,
                 fmt(f.fuel_g_per_km),
                 f.collisions,
-                f.min_gap
+                f.min_gap,
+                match vehicle.external {
+                    true => "external",
+                    false => "built-in",
+                }
             );
         }
     }

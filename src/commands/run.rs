@@ -30,6 +30,7 @@ pub struct Args {
 
 pub fn main(args: Args) -> anyhow::Result<()> {
     let (scenario, launch_file) = super::load_scenario(&args.file, &args.sets)?;
+    scenario.check_inline()?;
     let run = super::launch::run_id(args.run.as_deref(), &scenario.name)?;
     let spec = RunSpec::new(run, scenario, launch_file);
     let started = Instant::now();

@@ -116,6 +116,9 @@ pub struct Summary {
     pub steps: u64,
     /// Simulated time (s).
     pub duration: f64,
+    /// Vehicles driven by controllers outside (only listed when there are).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub external: Vec<u32>,
     #[serde(flatten)]
     /// Speed, fuel, emissions and safety figures.
     pub figures: Figures,
@@ -134,6 +137,7 @@ impl Summary {
             roles: roster.roles(),
             steps: scenario.steps(),
             duration: scenario.duration,
+            external: scenario.external.clone(),
             figures: Totals::combine(totals).figures(),
         }
     }

@@ -181,7 +181,7 @@ fn vehicles_fit(s: &Scenario) -> Result<(), String> {
 }
 
 /// Every scenario key, in the order of a results file's columns.
-pub static KEYS: [Key; 20] = [
+pub static KEYS: [Key; 21] = [
     Key {
         name: "name",
         meaning: "label of the run",
@@ -428,7 +428,69 @@ pub static KEYS: [Key; 20] = [
         show: |s| s.perturbation.accel.to_string(),
         check: |s| require(s.perturbation.accel.is_finite(), "an acceleration (m/s²)"),
     },
+    Key {
+        name: "external",
+        meaning: "vehicles whose commands come from controllers outside (`3`, `[3, 7]`, \
+                  `\"3,7-9\"`; see docs/external.md); `launch` only",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.external, vehicle_ids(v)),
+        show: |s| show_ids(&s.external),
+        check: |s| {
+            let n = s.vehicle_count();
+            require(
+                s.external.iter().all(|&id| id < n),
+                format!("vehicle ids below N = {n}"),
+            )
+        },
+    },
 ];
+
+/// A list of vehicle ids: one id, an array of ids, or text with ids and
+/// ranges (`"3,7-9"`; `"none"` or `""` for none). Sorted, each once.
+fn vehicle_ids(value: &toml::Value) -> Result<Vec<u32>, String> {
+    let expected = || "vehicle ids: 3, [3, 7] or \"3,7-9\"".to_string();
+    let one = |text: &str| text.trim().parse::<u32>().map_err(|_| expected());
+    let mut ids: Vec<u32> = match value {
+        toml::Value::Integer(_) => vec![count(value).map_err(|_| expected())?],
+        toml::Value::Array(items) => items
+            .iter()
+            .map(|item| count(item).map_err(|_| expected()))
+            .collect::<Result<_, _>>()?,
+        toml::Value::String(text) if matches!(text.trim(), "" | "none") => Vec::new(),
+        toml::Value::String(text) => {
+            let mut ids = Vec::new();
+            for part in text.split(',') {
+                let (first, last) = match part.split_once('-') {
+                    Some((a, b)) => (one(a)?, one(b)?),
+                    None => (one(part)?, one(part)?),
+                };
+                // Bounded before it is listed: ids past N fail the check.
+                if last < first || last - first >= MAX_VEHICLES {
+                    return Err(expected());
+                }
+                ids.extend(first..=last);
+            }
+            ids
+        }
+        _ => return Err(expected()),
+    };
+    if ids.len() > MAX_VEHICLES as usize {
+        return Err(expected());
+    }
+    ids.sort_unstable();
+    let listed = ids.len();
+    ids.dedup();
+    require(ids.len() == listed, "vehicle ids, each once")?;
+    Ok(ids)
+}
+
+/// Vehicle ids as `vehicle_ids` reads them back: `3,7,8` or `none`.
+fn show_ids(ids: &[u32]) -> String {
+    match ids {
+        [] => "none".into(),
+        _ => ids.iter().map(u32::to_string).collect::<Vec<_>>().join(","),
+    }
+}
 
 #[cfg(test)]
 mod tests {
@@ -460,6 +522,7 @@ mod tests {
             "perturbation.at=5",
             "perturbation.duration=1",
             "perturbation.accel=-3",
+            "external=3,5-6",
         ] {
             changed.assign(set).unwrap();
         }
@@ -475,12 +538,41 @@ mod tests {
     }
 
     #[test]
+    fn external_vehicles_are_ids_below_n_each_once() {
+        let mut s = Scenario {
+            vehicles: Some(10),
+            ..Scenario::default()
+        };
+        for (text, ids) in [
+            ("3", vec![3]),
+            ("[7, 2]", vec![2, 7]),
+            ("\"1,4-6\"", vec![1, 4, 5, 6]),
+            ("4-5", vec![4, 5]),
+            ("none", vec![]),
+        ] {
+            s.set("external", text).unwrap();
+            assert_eq!(s.external, ids, "{text}");
+            s.validate().unwrap();
+        }
+        for bad in ["[1, 1]", "x", "5-2", "-1", "[0.5]", "0-4294967295"] {
+            assert!(s.set("external", bad).is_err(), "{bad}");
+        }
+        s.set("external", "9,10").unwrap();
+        let error = s.validate().unwrap_err().to_string();
+        assert!(
+            error.contains("external") && error.contains("below N = 10"),
+            "{error}"
+        );
+    }
+
+    #[test]
     fn tables_and_names_come_from_the_keys() {
         assert_eq!(tables(), vec!["scenario", "topology", "perturbation"]);
         assert_eq!(
             names(|key| key.replay == Replay::Free),
             "name, strategy, topology.kind, warmup, lag, delay_steps, loss, \
-             perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel"
+             perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel, \
+             external"
         );
         assert_eq!(find("topology.kind").map(Key::table), Some("topology"));
         assert!(find("kind").is_none());

@@ -112,6 +112,10 @@ pub struct Vehicle {
     pub inputs: Inputs,
     /// Other vehicles it reads: [`Inputs::reads`].
     pub reads: Vec<u32>,
+    /// Its commands come from a controller outside (the `external` key);
+    /// its host keeps its physics.
+    #[serde(default)]
+    pub external: bool,
 }
 
 /// Count of vehicles per role.
@@ -184,12 +188,18 @@ impl Roster {
             )
         };
         let placements = composition::place(&types, scenario.platoon_size);
-        Roster::from_placements(
+        let mut roster = Roster::from_placements(
             &placements,
             scenario.ring_length,
             scenario.strategy,
             scenario.topology,
-        )
+        );
+        for &id in &scenario.external {
+            if let Some(vehicle) = roster.vehicles.get_mut(id as usize) {
+                vehicle.external = true;
+            }
+        }
+        roster
     }
 
     /// The roster of given placements (for hand-made traffic in tests).
@@ -250,6 +260,7 @@ impl Roster {
                     leader: place.leader,
                     reads: inputs.reads(id),
                     inputs,
+                    external: false,
                 }
             })
             .collect();

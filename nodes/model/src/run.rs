@@ -65,6 +65,49 @@ impl RunSpec {
         }
     }
 
+    /// The spec as JSON, for clients in any language (served on
+    /// `platoon/<run>/roster/json`, documented in docs/protocol.md): the
+    /// scenario, the step count and times, the vehicle length, and every
+    /// vehicle with its role, law, what it reads and its step-0 state.
+    pub fn to_json(&self) -> serde_json::Value {
+        let ring = self.roster.ring();
+        let initial = ring.initial_states();
+        let vehicles: Vec<serde_json::Value> = self
+            .roster
+            .vehicles
+            .iter()
+            .map(|v| {
+                let start = initial[v.id as usize];
+                serde_json::json!({
+                    "id": v.id,
+                    "role": v.role,
+                    "law": v.law,
+                    "platoon": v.platoon,
+                    "leader": v.leader,
+                    "predecessor": v.inputs.predecessor,
+                    "reads_leader": v.inputs.leader,
+                    "gap_behind": v.inputs.gap_behind.map(|b| [b.front, b.back]),
+                    "reads": v.reads,
+                    "external": v.external,
+                    "x0": start.x,
+                    "v0": start.v,
+                    "a0": start.a,
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "run": self.run,
+            "scenario": self.scenario,
+            "steps": self.scenario.steps(),
+            "dt": self.scenario.dt,
+            "ring_length": self.roster.ring.length,
+            "vehicle_length": crate::VEHICLE_LENGTH,
+            "strategy": self.roster.strategy.to_string(),
+            "topology": self.roster.topology.to_string(),
+            "vehicles": vehicles,
+        })
+    }
+
     /// The log time of step k in nanoseconds of simulated time.
     pub fn log_time(&self, step: u64) -> u64 {
         (self.scenario.time(step) * 1e9).round() as u64

@@ -98,6 +98,10 @@ pub struct Scenario {
     /// A command override of one vehicle (model section 10); off while its duration is 0.
     #[serde(default)]
     pub perturbation: Perturbation,
+    /// Vehicles driven by external controllers (ascending, no repeats): the
+    /// host keeps their physics, a controller outside gives each command.
+    #[serde(default)]
+    pub external: Vec<u32>,
 }
 
 /// For `at <= t_k < at + duration`, vehicle `vehicle`'s command is `accel`
@@ -135,6 +139,7 @@ impl Default for Scenario {
             delay_steps: 0,
             loss: 0.0,
             perturbation: Perturbation::default(),
+            external: Vec::new(),
         }
     }
 }
@@ -211,6 +216,20 @@ impl Scenario {
                 })?;
         }
         Ok(())
+    }
+
+    /// Whether the inline engine (`run`, `sweep`) can run it: external
+    /// vehicles need their controllers on the bus (`launch`).
+    pub fn check_inline(&self) -> Result<(), ScenarioError> {
+        match self.external.is_empty() {
+            true => Ok(()),
+            false => Err(ScenarioError::BadValue {
+                key: "external".into(),
+                value: crate::keys::find("external").map_or(String::new(), |k| (k.show)(self)),
+                expected: "none for the inline engine: external vehicles run with `platoon launch`"
+                    .into(),
+            }),
+        }
     }
 
     /// The scenario of a selective replay of a run recorded with `self`:
@@ -440,7 +459,7 @@ mod tests {
             .to_string();
         assert!(
             message.starts_with("`vehicles` cannot change in a selective replay (recorded 55, asked 40)")
-                && message.ends_with("a replay may set name, strategy, topology.kind, warmup, lag, delay_steps, loss, perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel"),
+                && message.ends_with("a replay may set name, strategy, topology.kind, warmup, lag, delay_steps, loss, perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel, external"),
             "{message}"
         );
     }

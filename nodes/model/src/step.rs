@@ -2,7 +2,7 @@
 //! [`StepRule::step`] for each vehicle in a loop, a vehicle node calls it
 //! once it holds the states it reads.
 
-use crate::laws::{CarFollowing, Law};
+use crate::laws::{CarFollowing, Law, Situation};
 use crate::ring::Ring;
 use crate::roster::{Inputs, Vehicle};
 use crate::scenario::{Perturbation, Scenario};
@@ -60,36 +60,47 @@ impl StepRule {
         sensed: impl Fn(u32) -> Kinematics,
         sent: impl Fn(u32, u64) -> Kinematics,
     ) -> Kinematics {
-        if self.link.is_ideal() {
-            return self.next_state(vehicle, ring, step, &sensed, &sensed);
-        }
-        received.update(&self.link, vehicle.id, step, sent);
-        let received = &*received;
-        self.next_state(vehicle, ring, step, sensed, |j| received.get(j))
+        let situation = self.situation(vehicle, ring, step, received, &sensed, sent);
+        let command = vehicle.law.acceleration(&situation);
+        self.apply(vehicle, step, sensed(vehicle.id), command)
     }
 
-    /// The command from the step-k states (`state(id)`) and what arrived by
-    /// V2V (`v2v(id)`), then the update.
+    /// What the vehicle's law receives at step k: the states it senses and
+    /// what the link has delivered by then (which updates `received`, once
+    /// per step). An external vehicle's observation is this.
     #[inline]
-    fn next_state(
+    pub fn situation(
         &self,
         vehicle: &Driver,
         ring: &Ring,
         step: u64,
-        state: impl Fn(u32) -> Kinematics,
-        v2v: impl Fn(u32) -> Kinematics,
-    ) -> Kinematics {
-        let id = vehicle.id;
+        received: &mut Received,
+        sensed: impl Fn(u32) -> Kinematics,
+        sent: impl Fn(u32, u64) -> Kinematics,
+    ) -> Situation {
+        let inputs = &vehicle.inputs;
+        if self.link.is_ideal() {
+            return inputs.situation(vehicle.id, ring, &sensed, &sensed);
+        }
+        received.update(&self.link, vehicle.id, step, sent);
+        let received = &*received;
+        inputs.situation(vehicle.id, ring, sensed, |j| received.get(j))
+    }
+
+    /// The update from step k (`own` is the vehicle's step-k state) with
+    /// `command` (the law's, or an external controller's): the perturbation
+    /// replaces it while it lasts, then the actuator lag and the clamps of
+    /// the update scheme.
+    #[inline]
+    pub fn apply(&self, vehicle: &Driver, step: u64, own: Kinematics, command: f64) -> Kinematics {
         let t = step as f64 * self.dt;
         let command = match self.perturbation {
-            Some(p) if p.vehicle == id && p.at <= t && t < p.at + p.duration => p.accel,
-            _ => vehicle
-                .law
-                .acceleration(&vehicle.inputs.situation(id, ring, &state, v2v)),
+            Some(p) if p.vehicle == vehicle.id && p.at <= t && t < p.at + p.duration => p.accel,
+            _ => command,
         };
         match self.lag {
-            Some(lag) if vehicle.lagged => lag.advance(state(id), command, self.dt),
-            _ => advance(state(id), command, self.dt),
+            Some(lag) if vehicle.lagged => lag.advance(own, command, self.dt),
+            _ => advance(own, command, self.dt),
         }
     }
 }

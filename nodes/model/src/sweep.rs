@@ -119,7 +119,8 @@ pub fn rows(text: &str, sets: &[String]) -> Result<Vec<Row>, GridError> {
                     source,
                 })?;
             }
-            scenario.validate().map_err(|source| GridError::Row {
+            let inline = scenario.validate().and_then(|()| scenario.check_inline());
+            inline.map_err(|source| GridError::Row {
                 row: rows.len() + 1,
                 source,
             })?;

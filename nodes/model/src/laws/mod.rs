@@ -23,7 +23,10 @@ pub use vtg2::Vtg2;
 
 use serde::{Deserialize, Serialize};
 
+use platoon_messages::Observation;
+
 use crate::composition::Role;
+use crate::Kinematics;
 
 /// Standstill gap `d0` common to the CAV laws (m).
 pub const STANDSTILL_GAP: f64 = 2.0;
@@ -61,6 +64,59 @@ pub struct Situation {
     pub leader: Option<LeaderView>,
     /// The gap behind `Df`, where the topology provides it (BS only).
     pub gap_behind: Option<f64>,
+}
+
+impl Situation {
+    /// The observation an external controller receives for vehicle `id` at
+    /// `step` (time `t`, own state `own`): this situation, field by field.
+    pub fn observation(&self, id: u32, step: u64, t: f64, own: Kinematics) -> Observation {
+        let leader = self.leader.unwrap_or(LeaderView {
+            motion: Motion::default(),
+            distance: 0.0,
+            places: 0,
+        });
+        Observation {
+            id,
+            step,
+            t,
+            x: own.x,
+            v: own.v,
+            a: own.a,
+            gap: self.gap,
+            predecessor_v: self.predecessor.v,
+            predecessor_a: self.predecessor.a,
+            has_leader: self.leader.is_some(),
+            leader_v: leader.motion.v,
+            leader_a: leader.motion.a,
+            leader_distance: leader.distance,
+            leader_places: leader.places,
+            has_gap_behind: self.gap_behind.is_some(),
+            gap_behind: self.gap_behind.unwrap_or(0.0),
+        }
+    }
+
+    /// The situation an observation carries (what a controller in Rust
+    /// hands to a built-in law).
+    pub fn from_observation(observation: &Observation) -> Situation {
+        let o = observation;
+        Situation {
+            v: o.v,
+            gap: o.gap,
+            predecessor: Motion {
+                v: o.predecessor_v,
+                a: o.predecessor_a,
+            },
+            leader: o.has_leader.then_some(LeaderView {
+                motion: Motion {
+                    v: o.leader_v,
+                    a: o.leader_a,
+                },
+                distance: o.leader_distance,
+                places: o.leader_places,
+            }),
+            gap_behind: o.has_gap_behind.then_some(o.gap_behind),
+        }
+    }
 }
 
 /// A car-following law: the command of a vehicle in a situation.
@@ -185,5 +241,64 @@ pub(crate) fn follow(v: f64, gap: f64, vp: f64, ap: f64) -> Situation {
         predecessor: Motion { v: vp, a: ap },
         leader: None,
         gap_behind: None,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_observation_carries_the_situation_field_by_field() {
+        let own = Kinematics {
+            x: 30.0,
+            v: 8.0,
+            a: 0.5,
+        };
+        let full = Situation {
+            v: 8.0,
+            gap: 12.5,
+            predecessor: Motion { v: 9.0, a: -0.25 },
+            leader: Some(LeaderView {
+                motion: Motion { v: 10.0, a: 0.125 },
+                distance: 41.0,
+                places: 3,
+            }),
+            gap_behind: Some(7.5),
+        };
+        let o = full.observation(4, 17, 1.7, own);
+        assert_eq!(
+            (o.id, o.step, o.t, o.x, o.v, o.a),
+            (4, 17, 1.7, 30.0, 8.0, 0.5)
+        );
+        assert_eq!(
+            (o.gap, o.predecessor_v, o.predecessor_a),
+            (12.5, 9.0, -0.25)
+        );
+        assert!(o.has_leader && o.has_gap_behind);
+        assert_eq!(
+            (
+                o.leader_v,
+                o.leader_a,
+                o.leader_distance,
+                o.leader_places,
+                o.gap_behind
+            ),
+            (10.0, 0.125, 41.0, 3, 7.5)
+        );
+        assert_eq!(Situation::from_observation(&o), full);
+        // What the topology does not offer is flagged absent and zero.
+        let bare = Situation {
+            leader: None,
+            gap_behind: None,
+            ..full
+        };
+        let o = bare.observation(4, 17, 1.7, own);
+        assert!(!o.has_leader && !o.has_gap_behind);
+        assert_eq!(
+            (o.leader_v, o.leader_distance, o.leader_places, o.gap_behind),
+            (0.0, 0.0, 0, 0.0)
+        );
+        assert_eq!(Situation::from_observation(&o), bare);
     }
 }

@@ -1,0 +1,99 @@
+//! An external controller in Rust: answers each observation of its
+//! vehicles with a command, as `clients/python`'s `drive` does
+//! (docs/protocol.md, "Command mode").
+//!
+//! The run hosts the vehicles' physics; the controller only decides their
+//! accelerations. It announces itself with a liveliness token per vehicle
+//! (`alive/controller/<id>`), so the clock names it if it dies mid-run.
+
+use anyhow::Context;
+use platoon_messages::{codec, topics, Command, Control, Observation};
+use tokio::sync::watch;
+use zenoh::{Session, Wait};
+
+use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
+use crate::clock::CONTROLLER;
+use crate::Ended;
+
+/// Drives vehicles `ids` of run `run` until the run ends: `control` gets
+/// every observation (of any of them: its `id` says which) and returns the
+/// acceleration to command (m/s², before clamping). It runs on Zenoh's
+/// receiving thread: it must not block.
+pub async fn drive(
+    session: &Session,
+    run: &str,
+    ids: &[u32],
+    control: impl FnMut(&Observation) -> f64 + Send + 'static,
+) -> anyhow::Result<Ended> {
+    let (ended, mut end) = watch::channel(None::<Ended>);
+    let finish = move |why: Ended| {
+        ended.send_if_modified(|slot| slot.is_none() && slot.replace(why).is_none());
+    };
+    let mut commands = std::collections::BTreeMap::new();
+    for &id in ids {
+        commands.insert(
+            id,
+            lockstep_publisher(session, topics::command(run, id)).await?,
+        );
+    }
+    let control = std::sync::Mutex::new(control);
+    let answer = {
+        let finish = finish.clone();
+        move |key: &str, payload: &[u8]| {
+            let observation = match codec::decode::<Observation>(payload) {
+                Ok(o) => o,
+                Err(e) => return tracing::warn!("ignored a malformed observation on {key}: {e}"),
+            };
+            let Some(publisher) = commands.get(&observation.id) else {
+                return tracing::warn!("ignored an observation of vehicle {}", observation.id);
+            };
+            let acceleration = match control.lock() {
+                Ok(mut control) => control(&observation),
+                Err(_) => return,
+            };
+            let command = Command {
+                step: observation.step,
+                acceleration,
+            };
+            if let Err(e) = publisher.put(codec::encode(&command)).wait() {
+                finish(Ended::Aborted(format!("publishing a command failed: {e}")));
+            }
+        }
+    };
+    let answer = std::sync::Arc::new(answer);
+    let mut subscriptions = Vec::new();
+    for &id in ids {
+        let answer = answer.clone();
+        let key = topics::observation(run, id);
+        subscriptions.push(on_sample(session, key, move |k, p| answer(k, p)).await?);
+    }
+    let ends = {
+        let finish = finish.clone();
+        move |_: &str, payload: &[u8]| match codec::decode::<Control>(payload) {
+            Ok(Control::Stop) => finish(Ended::Stopped),
+            Ok(Control::Error { message }) => finish(Ended::Aborted(message)),
+            _ => {}
+        }
+    };
+    subscriptions.push(on_sample(session, topics::control(run), ends).await?);
+    let clock = on_departure(session, topics::alive(run, "clock"), move |_| {
+        finish(Ended::Aborted("the clock left the run".into()))
+    })
+    .await?;
+    let mut tokens = Vec::new();
+    for &id in ids {
+        let token = session
+            .liveliness()
+            .declare_token(topics::alive(run, &format!("{CONTROLLER}{id}")))
+            .await
+            .map_err(zerr)
+            .context("announcing the controller")?;
+        tokens.push(token);
+    }
+    let ended = match end.wait_for(Option::is_some).await {
+        Ok(ended) => ended.clone().expect("waited for an end"),
+        Err(_) => Ended::Aborted("the session closed".into()),
+    };
+    drop((subscriptions, clock, tokens));
+    Ok(ended)
+}
