@@ -49,7 +49,7 @@ async fn main() -> anyhow::Result<()> {
         .iter()
         .map(|v| Law::new(v.law, v.role))
         .collect();
-    let ended = controller::drive(&session, &args.run, &ids, move |observation| {
+    let ended = controller::drive(&session, &spec, &ids, move |observation| {
         laws[observation.id as usize].acceleration(&Situation::from_observation(observation))
     })
     .await?;

@@ -65,16 +65,15 @@ pub struct Tick {
 /// followed by the variant's fields; strings as a `u64` length and UTF-8 bytes.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Control {
-    /// Every node is present and every link is live; the lockstep begins.
-    /// The lockstep begins; `steps` ticks will follow.
+    /// Every node is present and every link is live: the lockstep begins;
+    /// `steps` ticks will follow.
     Start {
         /// K, the ticks to come.
         steps: u64,
     },
     /// The run is over (normally after the last step); nodes exit.
     Stop,
-    /// The run failed; nodes exit. The text says why.
-    /// The run failed; `message` says why.
+    /// The run failed; nodes exit. `message` says why.
     Error {
         /// Why the run failed.
         message: String,

@@ -6,8 +6,12 @@
 //! accelerations. It announces itself with a liveliness token per vehicle
 //! (`alive/controller/<id>`), so the clock names it if it dies mid-run.
 
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Arc;
+
 use anyhow::Context;
 use platoon_messages::{codec, topics, Command, Control, Observation};
+use platoon_model::run::RunSpec;
 use tokio::sync::watch;
 use zenoh::{Session, Wait};
 
@@ -15,16 +19,21 @@ use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
 use crate::clock::CONTROLLER;
 use crate::Ended;
 
-/// Drives vehicles `ids` of run `run` until the run ends: `control` gets
+/// Drives vehicles `ids` of `spec`'s run until the run ends: `control` gets
 /// every observation (of any of them: its `id` says which) and returns the
 /// acceleration to command (m/s², before clamping). It runs on Zenoh's
 /// receiving thread: it must not block.
 pub async fn drive(
     session: &Session,
-    run: &str,
+    spec: &RunSpec,
     ids: &[u32],
     control: impl FnMut(&Observation) -> f64 + Send + 'static,
 ) -> anyhow::Result<Ended> {
+    let run = spec.run.as_str();
+    let last = spec.scenario.steps();
+    // The highest step observed: the clock's token may vanish before its
+    // Stop arrives, which after the last step is no abort.
+    let observed = Arc::new(AtomicU64::new(0));
     let (ended, mut end) = watch::channel(None::<Ended>);
     let finish = move |why: Ended| {
         ended.send_if_modified(|slot| slot.is_none() && slot.replace(why).is_none());
@@ -39,6 +48,7 @@ pub async fn drive(
     let control = std::sync::Mutex::new(control);
     let answer = {
         let finish = finish.clone();
+        let observed = observed.clone();
         move |key: &str, payload: &[u8]| {
             let observation = match codec::decode::<Observation>(payload) {
                 Ok(o) => o,
@@ -47,6 +57,7 @@ pub async fn drive(
             let Some(publisher) = commands.get(&observation.id) else {
                 return tracing::warn!("ignored an observation of vehicle {}", observation.id);
             };
+            observed.fetch_max(observation.step, Ordering::Relaxed);
             let acceleration = match control.lock() {
                 Ok(mut control) => control(&observation),
                 Err(_) => return,
@@ -60,7 +71,7 @@ pub async fn drive(
             }
         }
     };
-    let answer = std::sync::Arc::new(answer);
+    let answer = Arc::new(answer);
     let mut subscriptions = Vec::new();
     for &id in ids {
         let answer = answer.clone();
@@ -77,7 +88,10 @@ pub async fn drive(
     };
     subscriptions.push(on_sample(session, topics::control(run), ends).await?);
     let clock = on_departure(session, topics::alive(run, "clock"), move |_| {
-        finish(Ended::Aborted("the clock left the run".into()))
+        finish(match observed.load(Ordering::Relaxed) {
+            step if step >= last => Ended::Stopped,
+            step => Ended::Aborted(format!("the clock left the run at step {step}")),
+        })
     })
     .await?;
     let mut tokens = Vec::new();

@@ -152,8 +152,8 @@ impl Vehicle {
     }
 
     /// The controller's command: it must be finite and for the current
-    /// step (a repeat of the step-0 command during the handshake is
-    /// ignored); `Err` says what is wrong.
+    /// step (repeats of the step-0 command are ignored); `Err` says what is
+    /// wrong.
     pub(crate) fn command(&mut self, command: Command) -> Result<(), String> {
         let (id, step) = (self.id(), self.step);
         let Some(external) = self.external.as_mut() else {
@@ -166,8 +166,10 @@ impl Vehicle {
             ));
         }
         match (command.step == step, external.command) {
+            // Hello repeats the step-0 observation until its command is in,
+            // so a controller may answer it again, even after the start.
+            _ if command.step == 0 && (step > 0 || external.command.is_some()) => {}
             (true, None) => external.command = Some(command.acceleration),
-            (true, Some(_)) if step == 0 && self.tick.is_none() => {}
             (true, Some(_)) => {
                 return Err(format!("a second command for vehicle {id} at step {step}"))
             }

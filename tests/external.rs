@@ -1,0 +1,374 @@
+//! External vehicles in command mode: a controller outside the launcher
+//! gives their commands. A controller that applies the built-in law gives
+//! the built-in run byte for byte (V2V delay, loss, lag and perturbation
+//! included); each way a controller can fail ends the run in bounded time
+//! with an error naming the vehicle and the step, and a readable recording.
+
+mod common;
+
+use std::path::Path;
+use std::process::{Child, Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+use common::{free_endpoint, json, platoon, state_payloads, stderr, with_sets};
+use platoon_messages::Observation;
+use platoon_model::composition::Role;
+use platoon_model::laws::{CarFollowing, Law, Situation};
+use platoon_model::roster::Roster;
+use platoon_model::scenario::Scenario;
+use platoon_nodes::bus::BusOptions;
+use platoon_nodes::{controller, spec, Ended};
+
+fn path_str(path: &Path) -> &str {
+    path.to_str().expect("a UTF-8 path")
+}
+
+/// `platoon launch launch/ring.toml` with `sets`, its vehicles `external`
+/// left to a controller on `endpoint`.
+fn spawn_launch(sets: &[&str], extra: &[&str], endpoint: &str, run: &str, record: &Path) -> Child {
+    let mut args = with_sets("launch", sets, extra);
+    args.extend([
+        "--listen",
+        endpoint,
+        "--run",
+        run,
+        "--record",
+        path_str(record),
+    ]);
+    Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(&args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the launcher starts")
+}
+
+/// Drives vehicles `ids` of the run on `endpoint` with `control`, which
+/// gets the built-in law of the vehicle with each observation.
+fn drive(
+    endpoint: &str,
+    run: &str,
+    ids: &[u32],
+    mut control: impl FnMut(&Observation, &Law) -> f64 + Send + 'static,
+) -> Ended {
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        let bus = BusOptions {
+            mode: Some("client".into()),
+            connect: vec![endpoint.to_string()],
+            connect_patience: Some(Duration::from_secs(30)),
+            ..BusOptions::default()
+        };
+        let session = bus.open().await.unwrap();
+        let spec = spec::fetch(&session, run, Duration::from_secs(30))
+            .await
+            .unwrap();
+        let laws: Vec<Law> = spec
+            .roster
+            .vehicles
+            .iter()
+            .map(|v| Law::new(v.law, v.role))
+            .collect();
+        let ended = controller::drive(&session, &spec, ids, move |o| {
+            control(o, &laws[o.id as usize])
+        })
+        .await
+        .unwrap();
+        session.close().await.unwrap();
+        ended
+    })
+}
+
+fn built_in(o: &Observation, law: &Law) -> f64 {
+    law.acceleration(&Situation::from_observation(o))
+}
+
+/// The first vehicle of `role` in the roster of `sets`.
+fn first(sets: &[&str], role: Role) -> u32 {
+    let mut scenario = Scenario::from_launch_file(include_str!("../launch/ring.toml")).unwrap();
+    for set in sets {
+        scenario.assign(set).unwrap();
+    }
+    let roster = Roster::build(&scenario);
+    roster.vehicles.iter().find(|v| v.role == role).unwrap().id
+}
+
+fn wait(child: Child) -> Output {
+    child.wait_with_output().expect("the launcher ends")
+}
+
+#[test]
+fn a_controller_with_the_built_in_law_gives_the_built_in_run_byte_for_byte() {
+    let sets = [
+        "strategy=BS-CS",
+        "duration=20",
+        "warmup=5",
+        "delay_steps=2",
+        "loss=0.2",
+        "lag=0.3",
+        "perturbation.vehicle=0",
+        "perturbation.at=2",
+        "perturbation.duration=3",
+        "perturbation.accel=-4",
+    ];
+    let dir = tempfile::tempdir().unwrap();
+    let inline = dir.path().join("inline.mcap");
+    let mut expected = json(&platoon(&with_sets(
+        "run",
+        &sets,
+        &["--record", path_str(&inline)],
+    )));
+    let expected_states = state_payloads(&inline);
+    // An HV, a leader (its gap behind by V2V) and a follower (its leader).
+    let ids = [
+        first(&sets, Role::HV),
+        first(&sets, Role::LV1),
+        first(&sets, Role::PV),
+    ];
+    let list = ids.map(|id| id.to_string()).join(",");
+    expected["external"] = serde_json::json!(ids);
+    for hosting in ["tasks", "workers:2"] {
+        let endpoint = free_endpoint();
+        let run = format!("ext-{}", hosting.replace(':', "-"));
+        let recording = dir.path().join(format!("{run}.mcap"));
+        let extra = ["--hosting", hosting, "--external", &list];
+        let launch = spawn_launch(&sets, &extra, &endpoint, &run, &recording);
+        assert_eq!(drive(&endpoint, &run, &ids, built_in), Ended::Stopped);
+        let output = wait(launch);
+        assert_eq!(json(&output), expected, "summary in {hosting}");
+        assert!(
+            state_payloads(&recording) == expected_states,
+            "states in {hosting} differ from the built-in run"
+        );
+        let info = platoon(&["info", path_str(&recording)]);
+        let text = String::from_utf8_lossy(&info.stdout);
+        assert!(
+            text.contains(&format!(
+                "external     {}",
+                ids.map(|i| i.to_string()).join(", ")
+            )),
+            "{text}"
+        );
+    }
+}
+
+/// Runs 600 steps with vehicle 3 external under a controller that applies
+/// the built-in law but commands `bad` at step 50; the launcher's output.
+fn failing_run(name: &str, bad: f64) -> Output {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let recording = dir.path().join("failed.mcap");
+    let sets = ["duration=60", "warmup=5"];
+    let started = Instant::now();
+    let launch = spawn_launch(&sets, &["--external", "3"], &endpoint, name, &recording);
+    let ended = drive(&endpoint, name, &[3], move |o, law| match o.step {
+        50 => bad,
+        _ => built_in(o, law),
+    });
+    assert!(matches!(ended, Ended::Aborted(_)), "{ended:?}");
+    let output = wait(launch);
+    assert!(started.elapsed() < Duration::from_secs(30), "bounded time");
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let info = platoon(&["info", path_str(&recording)]);
+    assert!(info.status.success(), "{}", stderr(&info));
+    output
+}
+
+#[test]
+fn a_nan_command_ends_the_run_naming_vehicle_and_step() {
+    for (name, bad, shown) in [
+        ("ext-nan", f64::NAN, "NaN"),
+        ("ext-inf", f64::INFINITY, "inf"),
+    ] {
+        let text = stderr(&failing_run(name, bad));
+        let expected = format!("the command for vehicle 3 at step 50 is {shown} (not finite)");
+        assert!(text.contains(&expected), "{text}");
+    }
+}
+
+#[test]
+fn a_command_for_the_wrong_step_ends_the_run_naming_vehicle_and_step() {
+    // Answering step 50 as if it were 49, through the wire itself.
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let recording = dir.path().join("wrong.mcap");
+    let sets = ["duration=60", "warmup=5"];
+    let launch = spawn_launch(
+        &sets,
+        &["--external", "3"],
+        &endpoint,
+        "ext-wrong",
+        &recording,
+    );
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        use platoon_messages::{codec, topics, Command as Cmd};
+        use zenoh::Wait;
+        let bus = BusOptions {
+            mode: Some("client".into()),
+            connect: vec![endpoint.clone()],
+            connect_patience: Some(Duration::from_secs(30)),
+            ..BusOptions::default()
+        };
+        let session = bus.open().await.unwrap();
+        let publisher = session
+            .declare_publisher(topics::command("ext-wrong", 3))
+            .await
+            .unwrap();
+        let (done, finished) = std::sync::mpsc::channel();
+        let _subscriber = session
+            .declare_subscriber(topics::observation("ext-wrong", 3))
+            .callback(move |sample| {
+                let o: Observation = codec::decode(&sample.payload().to_bytes()).unwrap();
+                let step = if o.step == 50 { 49 } else { o.step };
+                publisher
+                    .put(codec::encode(&Cmd {
+                        step,
+                        acceleration: 0.0,
+                    }))
+                    .wait()
+                    .unwrap();
+                if o.step == 50 {
+                    let _ = done.send(());
+                }
+            })
+            .await
+            .unwrap();
+        tokio::task::spawn_blocking(move || finished.recv_timeout(Duration::from_secs(30)))
+            .await
+            .unwrap()
+            .expect("step 50 observed");
+    });
+    let output = wait(launch);
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let text = stderr(&output);
+    assert!(
+        text.contains("a command for vehicle 3 at step 49 while step 50 was due"),
+        "{text}"
+    );
+    assert!(platoon(&["info", path_str(&recording)]).status.success());
+}
+
+#[test]
+fn a_missing_command_ends_the_run_within_the_step_timeout() {
+    // A controller that answers every step up to 49, then falls silent.
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let recording = dir.path().join("missing.mcap");
+    let sets = ["duration=60", "warmup=5"];
+    let extra = ["--external", "3", "--step-timeout", "1"];
+    let started = Instant::now();
+    let launch = spawn_launch(&sets, &extra, &endpoint, "ext-missing", &recording);
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        use platoon_messages::{codec, topics, Command as Cmd};
+        use zenoh::Wait;
+        let bus = BusOptions {
+            mode: Some("client".into()),
+            connect: vec![endpoint.clone()],
+            connect_patience: Some(Duration::from_secs(30)),
+            ..BusOptions::default()
+        };
+        let session = bus.open().await.unwrap();
+        let publisher = session
+            .declare_publisher(topics::command("ext-missing", 3))
+            .await
+            .unwrap();
+        let _subscriber = session
+            .declare_subscriber(topics::observation("ext-missing", 3))
+            .callback(move |sample| {
+                let o: Observation = codec::decode(&sample.payload().to_bytes()).unwrap();
+                if o.step < 50 {
+                    publisher
+                        .put(codec::encode(&Cmd { step: o.step, acceleration: 0.0 }))
+                        .wait()
+                        .unwrap();
+                }
+            })
+            .await
+            .unwrap();
+        let output = tokio::task::spawn_blocking(move || wait(launch)).await.unwrap();
+        assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+        let text = stderr(&output);
+        assert!(
+            text.contains("step 51: no state from vehicle(s) [3] within 1s (external [3]: no command for step 50 from the controller)"),
+            "{text}"
+        );
+    });
+    assert!(started.elapsed() < Duration::from_secs(30));
+    assert!(platoon(&["info", path_str(&recording)]).status.success());
+}
+
+#[test]
+fn a_killed_controller_ends_the_run_naming_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let recording = dir.path().join("killed.mcap");
+    // An hour: far longer than the second the controller lives.
+    let sets = ["duration=3600", "warmup=5"];
+    let started = Instant::now();
+    let launch = spawn_launch(
+        &sets,
+        &["--external", "3"],
+        &endpoint,
+        "ext-killed",
+        &recording,
+    );
+    let example = Path::new(env!("CARGO_BIN_EXE_platoon"))
+        .parent()
+        .unwrap()
+        .join("examples/external_controller");
+    let mut controller = Command::new(&example)
+        .args([
+            "--run",
+            "ext-killed",
+            "--connect",
+            &endpoint,
+            "--vehicles",
+            "3",
+        ])
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap_or_else(|e| panic!("{}: {e}", example.display()));
+    std::thread::sleep(Duration::from_millis(1500));
+    controller.kill().unwrap();
+    controller.wait().unwrap();
+    let output = wait(launch);
+    assert!(started.elapsed() < Duration::from_secs(30));
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let text = stderr(&output);
+    assert!(
+        text.contains("the controller of vehicle 3 left the run at step"),
+        "{text}"
+    );
+    assert!(platoon(&["info", path_str(&recording)]).status.success());
+}
+
+#[test]
+fn a_run_without_its_controller_names_who_is_missing() {
+    let dir = tempfile::tempdir().unwrap();
+    let output = platoon(&with_sets(
+        "launch",
+        &["duration=10", "warmup=5"],
+        &[
+            "--external",
+            "3",
+            "--startup-timeout",
+            "1",
+            "--record",
+            path_str(&dir.path().join("alone.mcap")),
+        ],
+    ));
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let text = stderr(&output);
+    assert!(
+        text.contains(
+            "vehicle/3 (external: no command from its controller for its step-0 observation)"
+        ),
+        "{text}"
+    );
+    // The inline engine has no bus for a controller: bad input.
+    let output = platoon(&with_sets("run", &["external=3"], &[]));
+    common::assert_bad_input(&output, "external vehicles run with `platoon launch`");
+}
