@@ -120,7 +120,9 @@ class PlatoonEnv(gym.Env):
         port = free_port()
         endpoint = f"tcp/127.0.0.1:{port}"
         run_id = f"gym-{os.getpid()}-{self._episode}"
-        self.recording = self.record or os.path.join(self._workdir, f"{run_id}.mcap")
+        # Kept recordings go where `platoon launch` puts them by default.
+        folder = os.path.join("results", "recordings") if self.keep_recording else self._workdir
+        self.recording = self.record or os.path.join(folder, f"{run_id}.mcap")
         command = [
             self.platoon, "launch", self.launch_file, "--json", "--run", run_id,
             "--listen", endpoint, "--hosting", self.hosting, "--record", self.recording,
