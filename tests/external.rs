@@ -44,6 +44,46 @@ fn spawn_launch(sets: &[&str], extra: &[&str], endpoint: &str, run: &str, record
         .expect("the launcher starts")
 }
 
+/// A client session of the launcher's router on `endpoint`.
+async fn client(endpoint: &str) -> zenoh::Session {
+    let bus = BusOptions {
+        mode: Some("client".into()),
+        connect: vec![endpoint.to_string()],
+        connect_patience: Some(Duration::from_secs(30)),
+        ..BusOptions::default()
+    };
+    bus.open().await.unwrap()
+}
+
+/// A hand-written controller of vehicle 3 on `session`: it answers the
+/// observation of step k with a command of 0 for step `answer(k)`, if any.
+async fn answer_vehicle_3(
+    session: &zenoh::Session,
+    run: &str,
+    answer: impl Fn(u64) -> Option<u64> + Send + Sync + 'static,
+) -> zenoh::pubsub::Subscriber<()> {
+    use platoon_messages::{codec, topics, Command as Cmd};
+    use zenoh::Wait;
+    let publisher = session
+        .declare_publisher(topics::command(run, 3))
+        .await
+        .unwrap();
+    session
+        .declare_subscriber(topics::observation(run, 3))
+        .callback(move |sample| {
+            let o: Observation = codec::decode(&sample.payload().to_bytes()).unwrap();
+            if let Some(step) = answer(o.step) {
+                let command = Cmd {
+                    step,
+                    acceleration: 0.0,
+                };
+                publisher.put(codec::encode(&command)).wait().unwrap();
+            }
+        })
+        .await
+        .unwrap()
+}
+
 /// Drives vehicles `ids` of the run on `endpoint` with `control`, which
 /// gets the built-in law of the vehicle with each observation.
 fn drive(
@@ -54,13 +94,7 @@ fn drive(
 ) -> Ended {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     runtime.block_on(async {
-        let bus = BusOptions {
-            mode: Some("client".into()),
-            connect: vec![endpoint.to_string()],
-            connect_patience: Some(Duration::from_secs(30)),
-            ..BusOptions::default()
-        };
-        let session = bus.open().await.unwrap();
+        let session = client(endpoint).await;
         let spec = spec::fetch(&session, run, Duration::from_secs(30))
             .await
             .unwrap();
@@ -187,117 +221,59 @@ fn a_nan_command_ends_the_run_naming_vehicle_and_step() {
     }
 }
 
-#[test]
-fn a_command_for_the_wrong_step_ends_the_run_naming_vehicle_and_step() {
-    // Answering step 50 as if it were 49, through the wire itself.
+/// Launches 600 steps with vehicle 3 external (`extra` options) under a
+/// hand-written controller that answers observation k with `answer(k)`
+/// (the step it claims, or nothing); the launcher's output, after checking
+/// that the run failed in bounded time with a readable recording.
+fn hand_controlled_run(
+    name: &str,
+    extra: &[&str],
+    answer: impl Fn(u64) -> Option<u64> + Send + Sync + 'static,
+) -> String {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = free_endpoint();
-    let recording = dir.path().join("wrong.mcap");
+    let recording = dir.path().join("failed.mcap");
     let sets = ["duration=60", "warmup=5"];
-    let launch = spawn_launch(
-        &sets,
-        &["--external", "3"],
-        &endpoint,
-        "ext-wrong",
-        &recording,
-    );
+    let mut options = vec!["--external", "3"];
+    options.extend_from_slice(extra);
+    let started = Instant::now();
+    let launch = spawn_launch(&sets, &options, &endpoint, name, &recording);
     let runtime = tokio::runtime::Runtime::new().unwrap();
-    runtime.block_on(async {
-        use platoon_messages::{codec, topics, Command as Cmd};
-        use zenoh::Wait;
-        let bus = BusOptions {
-            mode: Some("client".into()),
-            connect: vec![endpoint.clone()],
-            connect_patience: Some(Duration::from_secs(30)),
-            ..BusOptions::default()
-        };
-        let session = bus.open().await.unwrap();
-        let publisher = session
-            .declare_publisher(topics::command("ext-wrong", 3))
-            .await
-            .unwrap();
-        let (done, finished) = std::sync::mpsc::channel();
-        let _subscriber = session
-            .declare_subscriber(topics::observation("ext-wrong", 3))
-            .callback(move |sample| {
-                let o: Observation = codec::decode(&sample.payload().to_bytes()).unwrap();
-                let step = if o.step == 50 { 49 } else { o.step };
-                publisher
-                    .put(codec::encode(&Cmd {
-                        step,
-                        acceleration: 0.0,
-                    }))
-                    .wait()
-                    .unwrap();
-                if o.step == 50 {
-                    let _ = done.send(());
-                }
-            })
-            .await
-            .unwrap();
-        tokio::task::spawn_blocking(move || finished.recv_timeout(Duration::from_secs(30)))
+    let output = runtime.block_on(async {
+        let session = client(&endpoint).await;
+        let _controller = answer_vehicle_3(&session, name, answer).await;
+        tokio::task::spawn_blocking(move || wait(launch))
             .await
             .unwrap()
-            .expect("step 50 observed");
     });
-    let output = wait(launch);
+    assert!(started.elapsed() < Duration::from_secs(30), "bounded time");
     assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
-    let text = stderr(&output);
+    assert!(platoon(&["info", path_str(&recording)]).status.success());
+    stderr(&output)
+}
+
+#[test]
+fn a_command_for_the_wrong_step_ends_the_run_naming_vehicle_and_step() {
+    // Answering step 50 as if it were 49.
+    let text = hand_controlled_run("ext-wrong", &[], |k| Some(if k == 50 { 49 } else { k }));
     assert!(
         text.contains("a command for vehicle 3 at step 49 while step 50 was due"),
         "{text}"
     );
-    assert!(platoon(&["info", path_str(&recording)]).status.success());
 }
 
 #[test]
 fn a_missing_command_ends_the_run_within_the_step_timeout() {
-    // A controller that answers every step up to 49, then falls silent.
-    let dir = tempfile::tempdir().unwrap();
-    let endpoint = free_endpoint();
-    let recording = dir.path().join("missing.mcap");
-    let sets = ["duration=60", "warmup=5"];
-    let extra = ["--external", "3", "--step-timeout", "1"];
-    let started = Instant::now();
-    let launch = spawn_launch(&sets, &extra, &endpoint, "ext-missing", &recording);
-    let runtime = tokio::runtime::Runtime::new().unwrap();
-    runtime.block_on(async {
-        use platoon_messages::{codec, topics, Command as Cmd};
-        use zenoh::Wait;
-        let bus = BusOptions {
-            mode: Some("client".into()),
-            connect: vec![endpoint.clone()],
-            connect_patience: Some(Duration::from_secs(30)),
-            ..BusOptions::default()
-        };
-        let session = bus.open().await.unwrap();
-        let publisher = session
-            .declare_publisher(topics::command("ext-missing", 3))
-            .await
-            .unwrap();
-        let _subscriber = session
-            .declare_subscriber(topics::observation("ext-missing", 3))
-            .callback(move |sample| {
-                let o: Observation = codec::decode(&sample.payload().to_bytes()).unwrap();
-                if o.step < 50 {
-                    publisher
-                        .put(codec::encode(&Cmd { step: o.step, acceleration: 0.0 }))
-                        .wait()
-                        .unwrap();
-                }
-            })
-            .await
-            .unwrap();
-        let output = tokio::task::spawn_blocking(move || wait(launch)).await.unwrap();
-        assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
-        let text = stderr(&output);
-        assert!(
-            text.contains("step 51: no state from vehicle(s) [3] within 1s (external [3]: no command for step 50 from the controller)"),
-            "{text}"
-        );
-    });
-    assert!(started.elapsed() < Duration::from_secs(30));
-    assert!(platoon(&["info", path_str(&recording)]).status.success());
+    // Every step up to 49 answered, then silence.
+    let extra = ["--step-timeout", "1"];
+    let text = hand_controlled_run("ext-missing", &extra, |k| (k < 50).then_some(k));
+    assert!(
+        text.contains(
+            "step 51: no state from vehicle(s) [3] within 1s \
+             (external [3]: no command for step 50 from the controller)"
+        ),
+        "{text}"
+    );
 }
 
 #[test]
