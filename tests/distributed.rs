@@ -689,3 +689,27 @@ fn four_thousand_vehicles_with_the_recorder_start_within_twenty_seconds() {
         assert!(states.values().all(|s| s.len() == 11), "{hosting}");
     }
 }
+
+#[test]
+fn hand_started_nodes_without_endpoints_are_told_what_to_pass() {
+    // Multicast scouting is off, so a node with no endpoint would wait for
+    // nothing until its patience ends: it is refused at once instead.
+    let output = platoon(&["node", "clock", "launch/ring.toml", "--run", "alone"]);
+    common::assert_bad_input(
+        &output,
+        "a clock started by hand needs --listen ENDPOINT (where the other nodes --connect)",
+    );
+    for node in [
+        &["vehicle", "--id", "3"][..],
+        &["worker", "--vehicles", "0-9"],
+        &["recorder", "--out", "x.mcap"],
+    ] {
+        let mut args = vec!["node"];
+        args.extend_from_slice(node);
+        args.extend(["--run", "alone"]);
+        common::assert_bad_input(
+            &platoon(&args),
+            "a node started by hand needs --connect ENDPOINT",
+        );
+    }
+}

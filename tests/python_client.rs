@@ -22,5 +22,8 @@ fn the_python_client_passes_its_tests() {
         .expect("python3 runs");
     let text = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{text}");
-    assert!(text.contains("Ran 3 tests"), "{text}");
+    assert!(
+        text.contains("Ran 5 tests") && text.ends_with("OK\n"),
+        "{text}"
+    );
 }

@@ -87,12 +87,17 @@ pub fn draw(recording: &Path, out: &Path, kind: FigureKind) -> Result<(), Figure
         }
         Ok(())
     })?;
+    // The density of the ring as run (`vehicles` may override `density`).
+    let density = f64::from(ring.vehicles) / ring.length * 1000.0;
     let title = format!(
-        "{}: {}, p = {}, {} veh/km",
-        spec.scenario.name, spec.roster.strategy, spec.scenario.penetration, spec.scenario.density
+        "{}: {}, p = {}, {density:.1} veh/km",
+        spec.scenario.name, spec.roster.strategy, spec.scenario.penetration
     );
     if kind == FigureKind::SpaceTime {
-        return Ok(plot::space_time(out, &title, &dots, ring.length, V_MAX)?);
+        // Colours span the speeds of the run, so slow traffic shows its waves.
+        let fastest = dots.iter().map(|d| d.2).fold(0.0, f64::max);
+        let top = fastest.ceil().clamp(1.0, V_MAX);
+        return Ok(plot::space_time(out, &title, &dots, ring.length, top)?);
     }
     let mut labelled = [false; 4];
     let series = spec

@@ -112,6 +112,14 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             } => {
                 let (scenario, launch_file) = super::load_scenario(&file, &sets)?;
                 let spec = RunSpec::new(common.run.clone(), scenario, launch_file);
+                let bus = &common.bus;
+                if bus.listen.is_empty() && bus.connect.is_empty() && bus.zenoh_config.is_none() {
+                    // Multicast scouting is off: nothing could reach it.
+                    return Err(crate::bad_input(
+                        "a clock started by hand needs --listen ENDPOINT (where the other nodes \
+                         --connect), or --connect ENDPOINT (a Zenoh router's)",
+                    ));
+                }
                 let mode = common.mode.clone().unwrap_or_else(|| "peer".into());
                 let session = common.bus.options(Some(mode))?.open().await?;
                 let options = ClockOptions {

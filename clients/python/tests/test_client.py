@@ -118,3 +118,40 @@ class EnvironmentTest(unittest.TestCase):
 
 if __name__ == "__main__":
     unittest.main()
+
+
+class ControllersTest(unittest.TestCase):
+    """The Stern et al. (2018) controllers against hand-computed values."""
+
+    @staticmethod
+    def observation(gap, v, leader_v):
+        from platoon_client.messages import Observation
+
+        return Observation(0, 0, 0.0, 0.0, v, 0.0, gap, leader_v, 0.0, False, 0.0, 0.0, 0.0, 0, False, 0.0)
+
+    def test_follower_stopper_regions(self):
+        from platoon_client.controllers import FollowerStopper
+
+        f = FollowerStopper(desired=8.0, dt=0.1)
+        # Leader faster: dv_minus = 0, boundaries 4.5, 5.25, 6.0 m.
+        self.assertEqual(f.speed(self.observation(4.0, 5.0, 6.0)), 0.0)
+        self.assertAlmostEqual(f.speed(self.observation(4.875, 5.0, 6.0)), 6.0 * 0.5, places=12)
+        # Third region: w + (U - w) (gap - dx2) / (dx3 - dx2) with w = v_lead = 6.
+        self.assertAlmostEqual(f.speed(self.observation(5.625, 5.0, 6.0)), 6.0 + 2.0 * 0.5, places=12)
+        self.assertEqual(f.speed(self.observation(7.0, 5.0, 6.0)), 8.0)
+        # Leader 2 m/s slower: dx_k = dx0_k + 4 / (2 d_k) = 5.8333, 7.25, 10.
+        self.assertEqual(f.speed(self.observation(5.8, 5.0, 3.0)), 0.0)
+        self.assertAlmostEqual(f.speed(self.observation(8.625, 5.0, 3.0)), 3.0 + 5.0 * 0.5, places=12)
+        # The command is the change to that speed over a step.
+        self.assertAlmostEqual(f(self.observation(7.0, 5.0, 6.0)), (8.0 - 5.0) / 0.1, places=9)
+
+    def test_pi_with_saturation_blends_and_filters(self):
+        from platoon_client.controllers import PISaturation
+
+        pi = PISaturation(dt=0.1)
+        # First call: history [5], target = 5 + 1 * (18.5 - 7) / 23 = 5.5;
+        # dx_s = max(2 * 1, 4) = 4, alpha = min((18.5 - 4) / 2, 1) = 1,
+        # beta = 0.5: v_cmd = 0.5 * 5.5 + 0.5 * 5 (the previous, own speed).
+        self.assertAlmostEqual(pi.speed(self.observation(18.5, 5.0, 6.0)), 5.25, places=12)
+        # Close to the leader (alpha = 0, beta = 1): the leader's speed.
+        self.assertAlmostEqual(pi.speed(self.observation(3.0, 5.0, 6.0)), 6.0, places=12)
