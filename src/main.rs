@@ -60,12 +60,18 @@ pub fn bad_input(error: impl std::fmt::Display) -> anyhow::Error {
 #[global_allocator]
 static ALLOCATOR: mimalloc::MiMalloc = mimalloc::MiMalloc;
 
+/// The default log filter: warnings, and of Zenoh only its "Unable to push
+/// non droppable network message to <zid>. Closing transport!".
+const SLOW_LINKS_ONLY: &str = "warn,zenoh=off,zenoh_transport::unicast::universal::tx=error";
+
 fn main() -> ExitCode {
     tracing_subscriber::fmt()
         .with_env_filter(
             tracing_subscriber::EnvFilter::try_from_env("PLATOON_LOG")
-                // Zenoh logs undeclarations racing a closing session as errors.
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn,zenoh=off")),
+                // Zenoh logs undeclarations racing a closing session as
+                // errors; but its dropping a link that blocked the lockstep
+                // (a slow subscriber, named by its Zenoh id) is news.
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(SLOW_LINKS_ONLY)),
         )
         .with_writer(std::io::stderr)
         .init();

@@ -288,6 +288,12 @@ impl Clock<'_> {
                 }
             }
         }
+        if wanted > 0 {
+            // The observers may have come after the step-0 states went out:
+            // one more Hello makes every vehicle publish its step-0 state
+            // again (a late copy of step 0 is ignored by every node).
+            self.publish(&self.control, &Control::Hello).await?;
+        }
         Ok(())
     }
 
