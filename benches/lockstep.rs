@@ -340,6 +340,7 @@ async fn launched(hosting: Hosting, record: bool, steps: u64) -> (f64, Option<(u
             ..ClockOptions::default()
         },
         executable: PathBuf::from(env!("CARGO_BIN_EXE_platoon")),
+        outside: Vec::new(),
     };
     let spec = Arc::new(RunSpec::new(
         format!("bench-{}", std::process::id()),

@@ -277,6 +277,22 @@ fn a_missing_command_ends_the_run_within_the_step_timeout() {
 }
 
 #[test]
+fn a_late_command_ends_the_run_within_the_step_timeout() {
+    // The answer to step 50 comes 2 s late, after the 1 s step timeout.
+    let extra = ["--step-timeout", "1"];
+    let text = hand_controlled_run("ext-late", &extra, |k| {
+        if k == 50 {
+            std::thread::sleep(Duration::from_secs(2));
+        }
+        Some(k)
+    });
+    assert!(
+        text.contains("(external [3]: no command for step 50 from the controller)"),
+        "{text}"
+    );
+}
+
+#[test]
 fn a_killed_controller_ends_the_run_naming_it() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = free_endpoint();
@@ -347,4 +363,65 @@ fn a_run_without_its_controller_names_who_is_missing() {
     // The inline engine has no bus for a controller: bad input.
     let output = platoon(&with_sets("run", &["external=3"], &[]));
     common::assert_bad_input(&output, "external vehicles run with `platoon launch`");
+}
+
+#[test]
+fn a_whole_vehicle_outside_the_launcher_joins_the_run_byte_for_byte() {
+    // Node mode: the launcher hosts every vehicle but 3 and 17; outside
+    // processes are them (here `platoon node vehicle`, as any program
+    // speaking the protocol would be).
+    let sets = ["strategy=BS-CS", "duration=20", "warmup=5", "delay_steps=1"];
+    let dir = tempfile::tempdir().unwrap();
+    let inline = dir.path().join("inline.mcap");
+    let expected = json(&platoon(&with_sets(
+        "run",
+        &sets,
+        &["--record", path_str(&inline)],
+    )));
+    for hosting in ["tasks", "workers:2"] {
+        let endpoint = free_endpoint();
+        let run = format!("outside-{}", hosting.replace(':', "-"));
+        let recording = dir.path().join(format!("{run}.mcap"));
+        let extra = ["--hosting", hosting, "--outside", "3,17"];
+        let launch = spawn_launch(&sets, &extra, &endpoint, &run, &recording);
+        let vehicles: Vec<Child> = ["3", "17"]
+            .iter()
+            .map(|id| {
+                Command::new(env!("CARGO_BIN_EXE_platoon"))
+                    .args(["node", "vehicle", "--id", id, "--run", &run])
+                    .args(["--connect", &endpoint])
+                    .stderr(Stdio::piped())
+                    .spawn()
+                    .unwrap()
+            })
+            .collect();
+        let output = wait(launch);
+        assert_eq!(json(&output), expected, "summary in {hosting}");
+        for vehicle in vehicles {
+            let done = vehicle.wait_with_output().unwrap();
+            assert!(done.status.success(), "{}", stderr(&done));
+        }
+        assert!(
+            state_payloads(&recording) == state_payloads(&inline),
+            "states in {hosting} differ from the inline run"
+        );
+    }
+    // Without its outside vehicle the run names it.
+    let output = platoon(&with_sets(
+        "launch",
+        &sets,
+        &["--outside", "3", "--startup-timeout", "1", "--no-record"],
+    ));
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    assert!(
+        stderr(&output).contains("no answer from vehicle/3"),
+        "{}",
+        stderr(&output)
+    );
+    let output = platoon(&with_sets(
+        "launch",
+        &sets,
+        &["--outside", "3", "--external", "3"],
+    ));
+    common::assert_bad_input(&output, "vehicle 3 is both --outside");
 }

@@ -72,6 +72,9 @@ pub struct LaunchOptions {
     pub clock: ClockOptions,
     /// The `platoon` executable, for worker and vehicle processes.
     pub executable: PathBuf,
+    /// Vehicles the launcher does not host (ascending): programs outside
+    /// are them (node mode, docs/protocol.md), and the run waits for them.
+    pub outside: Vec<u32>,
 }
 
 /// A finished run.
@@ -141,24 +144,27 @@ fn host_vehicles(
 ) -> anyhow::Result<Nodes> {
     let mut nodes = Nodes::default();
     let n = spec.roster.ring.vehicles;
+    let hosted: Vec<u32> = (0..n)
+        .filter(|id| options.outside.binary_search(id).is_err())
+        .collect();
     match (options.hosting, endpoint) {
         (Hosting::Tasks, _) => {
-            let vehicles = host::run(session.clone(), spec.clone(), (0..n).collect());
+            let vehicles = host::run(session.clone(), spec.clone(), hosted);
             nodes.tasks.push(tokio::spawn(vehicles));
         }
         (Hosting::Workers(k), Some(endpoint)) => {
-            let k = k.min(n);
-            for w in 0..k {
-                let ids = worker::share(n, w, k);
-                let range = format!("{}-{}", ids[0], ids[ids.len() - 1]);
-                let args = ["worker", "--vehicles", &range];
+            let count = hosted.len() as u32;
+            for w in 0..k.min(count) {
+                let share = worker::share(count, w, k.min(count));
+                let ids: Vec<u32> = share.iter().map(|&i| hosted[i as usize]).collect();
+                let args = ["worker", "--vehicles", &format_vehicles(&ids)];
                 nodes
                     .children
                     .push(spawn_node(options, &spec.run, endpoint, &args)?);
             }
         }
         (Hosting::Processes, Some(endpoint)) => {
-            for id in 0..n {
+            for id in hosted {
                 let args = ["vehicle", "--id", &id.to_string()];
                 nodes
                     .children
@@ -326,26 +332,75 @@ fn end_with_parent(command: &mut Command) {
 #[cfg(not(target_os = "linux"))]
 fn end_with_parent(_: &mut Command) {}
 
-/// Parses a vehicle range `A-B` (inclusive) or a single id, of at most
-/// `most` vehicles (checked before the ids are listed).
+/// Parses vehicle ids: ranges `A-B` (inclusive) and single ids, separated
+/// by commas (`0-2,5,7-9`), at most `most` in all (checked before the ids
+/// are listed); sorted, each once.
 pub fn parse_vehicles(text: &str, most: usize) -> Result<Vec<u32>, BadInput> {
     let parse = |s: &str| {
         s.trim()
             .parse::<u32>()
             .map_err(|_| BadInput(format!("`{s}` is not a vehicle id")))
     };
-    let (first, last) = match text.split_once('-') {
-        Some((a, b)) => (parse(a)?, parse(b)?),
-        None => (parse(text)?, parse(text)?),
-    };
-    if last < first {
-        return Err(BadInput(format!("empty vehicle range `{text}`")));
+    let mut ranges = Vec::new();
+    let mut count = 0u64;
+    for part in text.split(',') {
+        let (first, last) = match part.split_once('-') {
+            Some((a, b)) => (parse(a)?, parse(b)?),
+            None => (parse(part)?, parse(part)?),
+        };
+        if last < first {
+            return Err(BadInput(format!("empty vehicle range `{part}`")));
+        }
+        count += u64::from(last - first) + 1;
+        if count > most as u64 {
+            return Err(BadInput(format!(
+                "`{text}` is {count} or more vehicles: at most {most}"
+            )));
+        }
+        ranges.push(first..=last);
     }
-    let count = u64::from(last - first) + 1;
-    if count > most as u64 {
-        return Err(BadInput(format!(
-            "`{text}` is {count} vehicles: at most {most}"
-        )));
+    let mut ids: Vec<u32> = ranges.into_iter().flatten().collect();
+    ids.sort_unstable();
+    ids.dedup();
+    Ok(ids)
+}
+
+/// Vehicle ids as [`parse_vehicles`] reads them: runs of consecutive ids as
+/// `A-B`, separated by commas.
+pub fn format_vehicles(ids: &[u32]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < ids.len() {
+        let mut j = i;
+        while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
+            j += 1;
+        }
+        parts.push(match i == j {
+            true => ids[i].to_string(),
+            false => format!("{}-{}", ids[i], ids[j]),
+        });
+        i = j + 1;
     }
-    Ok((first..=last).collect())
+    parts.join(",")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vehicle_lists_read_back_what_they_show() {
+        assert_eq!(parse_vehicles("3", 10).unwrap(), [3]);
+        assert_eq!(parse_vehicles("0-2,5,7-8", 10).unwrap(), [0, 1, 2, 5, 7, 8]);
+        assert_eq!(parse_vehicles("5,1-2,2", 10).unwrap(), [1, 2, 5]);
+        assert_eq!(format_vehicles(&[0, 1, 2, 5, 7, 8]), "0-2,5,7-8");
+        assert_eq!(format_vehicles(&[4]), "4");
+        assert_eq!(format_vehicles(&[]), "");
+        let ids = [0, 1, 2, 4, 5, 9];
+        assert_eq!(parse_vehicles(&format_vehicles(&ids), 10).unwrap(), ids);
+        for bad in ["", "x", "3-1", "1,,2", "0-4294967295"] {
+            assert!(parse_vehicles(bad, 10).is_err(), "{bad}");
+        }
+        assert!(parse_vehicles("0-5,6-11", 10).is_err());
+    }
 }

@@ -25,6 +25,10 @@ pub struct Args {
     /// the launch-file key `external`. The run waits for them.
     #[arg(long, value_name = "IDS")]
     external: Option<String>,
+    /// Do not host these vehicles at all (`3`, `3,7-9`): programs outside
+    /// are them, publishing their states (node mode, docs/protocol.md).
+    #[arg(long, value_name = "IDS")]
+    outside: Option<String>,
     /// Outside observers (liveliness tokens `alive/observer/<name>`) to
     /// wait for before the first step.
     #[arg(long, value_name = "N", default_value_t = 0)]
@@ -120,6 +124,24 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         Some(seconds) => timeout("startup-timeout", seconds)?,
         None => clock::startup_timeout(scenario.vehicle_count()),
     };
+    let n = scenario.vehicle_count();
+    let outside = match &args.outside {
+        None => Vec::new(),
+        Some(text) => platoon_launch::parse_vehicles(text, n as usize)
+            .map_err(|e| crate::bad_input(format!("--outside {text}: {e}")))?,
+    };
+    if let Some(id) = outside.iter().find(|&&id| id >= n) {
+        return Err(crate::bad_input(format!(
+            "--outside {id}: the run has vehicles 0-{}",
+            n - 1
+        )));
+    }
+    if let Some(id) = outside.iter().find(|id| scenario.external.contains(id)) {
+        return Err(crate::bad_input(format!(
+            "vehicle {id} is both --outside (a whole vehicle outside) and external (only its \
+             commands from outside)"
+        )));
+    }
     let options = LaunchOptions {
         hosting: args.hosting,
         record,
@@ -131,6 +153,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             observers: args.observers,
         },
         executable: std::env::current_exe()?,
+        outside,
     };
     let spec = Arc::new(RunSpec::new(run, scenario, launch_file));
     if let Hosting::Workers(k) = options.hosting {

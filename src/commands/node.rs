@@ -66,7 +66,7 @@ enum Node {
     },
     /// A share of the vehicles, as tasks on one session.
     Worker {
-        /// Vehicles to host: `A-B` (inclusive) or one id.
+        /// Vehicles to host: `A-B` (inclusive), one id, or a list (`0-2,5`).
         #[arg(long)]
         vehicles: String,
         #[command(flatten)]

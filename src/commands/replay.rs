@@ -50,16 +50,8 @@ pub struct Args {
 }
 
 fn parse_ids(text: &str) -> anyhow::Result<Vec<u32>> {
-    let mut ids = Vec::new();
-    for part in text.split(',') {
-        ids.extend(
-            platoon_launch::parse_vehicles(part, platoon_model::keys::MAX_VEHICLES as usize)
-                .map_err(|e| crate::bad_input(format!("--live {text}: {e:#}")))?,
-        );
-    }
-    ids.sort_unstable();
-    ids.dedup();
-    Ok(ids)
+    platoon_launch::parse_vehicles(text, platoon_model::keys::MAX_VEHICLES as usize)
+        .map_err(|e| crate::bad_input(format!("--live {text}: {e:#}")))
 }
 
 #[derive(Serialize)]
