@@ -80,6 +80,35 @@ class ConformanceTest(unittest.TestCase):
                 self.assertTrue(states(recording) == states(inline), f"states differ in {hosting}")
 
 
+class NodeModeTest(unittest.TestCase):
+    def test_a_python_vehicle_written_from_the_protocol_gives_the_inline_run(self):
+        """examples/idm_vehicle.py is vehicle 3 itself (launch --outside 3)."""
+        import importlib.util
+
+        spec = importlib.util.spec_from_file_location(
+            "idm_vehicle", os.path.join(ROOT, "clients", "python", "examples", "idm_vehicle.py"))
+        example = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(example)
+        sets = ["duration=30", "warmup=5"]
+        args = [a for s in sets for a in ("--set", s)]
+        with tempfile.TemporaryDirectory() as tmp:
+            inline = os.path.join(tmp, "inline.mcap")
+            platoon("run", RING, *args, "--record", inline)
+            endpoint = f"tcp/127.0.0.1:{free_port()}"
+            recording = os.path.join(tmp, "outside.mcap")
+            launch = subprocess.Popen(
+                [find_platoon(), "launch", RING, *args, "--outside", "3", "--listen", endpoint,
+                 "--run", "py-node", "--record", recording],
+                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+            with platoon_client.connect("py-node", endpoint) as run:
+                vehicle = example.IdmVehicle(run, 3)
+                self.assertEqual(run.wait(60), ("stop", None))
+                self.assertEqual(vehicle.step, 300)
+            _, err = launch.communicate(timeout=60)
+            self.assertEqual(launch.returncode, 0, err)
+            self.assertTrue(states(recording) == states(inline), "states differ from the inline run")
+
+
 class EnvironmentTest(unittest.TestCase):
     def test_the_environment_passes_gymnasiums_checker(self):
         from gymnasium.utils.env_checker import check_env
