@@ -14,7 +14,7 @@
 use std::time::Duration;
 
 use clap::Parser;
-use platoon_model::laws::{CarFollowing, Law, Situation};
+use platoon_model::laws::{CarFollowing, Situation};
 use platoon_nodes::bus::BusOptions;
 use platoon_nodes::{controller, spec};
 
@@ -43,12 +43,7 @@ async fn main() -> anyhow::Result<()> {
     let session = bus.open().await?;
     let spec = spec::fetch(&session, &args.run, Duration::from_secs(30)).await?;
     let ids = platoon_launch::parse_vehicles(&args.vehicles, spec.roster.vehicles.len())?;
-    let laws: Vec<Law> = spec
-        .roster
-        .vehicles
-        .iter()
-        .map(|v| Law::new(v.law, v.role))
-        .collect();
+    let laws = spec.roster.laws();
     let ended = controller::drive(&session, &spec, &ids, move |observation| {
         laws[observation.id as usize].acceleration(&Situation::from_observation(observation))
     })

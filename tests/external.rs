@@ -98,12 +98,7 @@ fn drive(
         let spec = spec::fetch(&session, run, Duration::from_secs(30))
             .await
             .unwrap();
-        let laws: Vec<Law> = spec
-            .roster
-            .vehicles
-            .iter()
-            .map(|v| Law::new(v.law, v.role))
-            .collect();
+        let laws = spec.roster.laws();
         let ended = controller::drive(&session, &spec, ids, move |o| {
             control(o, &laws[o.id as usize])
         })

@@ -352,12 +352,12 @@ pub fn parse_vehicles(text: &str, most: usize) -> Result<Vec<u32>, BadInput> {
             return Err(BadInput(format!("empty vehicle range `{part}`")));
         }
         count += u64::from(last - first) + 1;
-        if count > most as u64 {
-            return Err(BadInput(format!(
-                "`{text}` is {count} or more vehicles: at most {most}"
-            )));
-        }
         ranges.push(first..=last);
+    }
+    if count > most as u64 {
+        return Err(BadInput(format!(
+            "`{text}` is {count} vehicles: at most {most}"
+        )));
     }
     let mut ids: Vec<u32> = ranges.into_iter().flatten().collect();
     ids.sort_unstable();

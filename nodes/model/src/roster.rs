@@ -5,7 +5,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::composition::{self, Role};
-use crate::laws::{LawKind, LeaderView, Motion, Situation};
+use crate::laws::{Law, LawKind, LeaderView, Motion, Situation};
 use crate::ring::Ring;
 use crate::scenario::Scenario;
 use crate::strategy::Strategy;
@@ -281,6 +281,15 @@ impl Roster {
             length: self.ring.length,
             vehicles: self.ring.vehicles,
         }
+    }
+
+    /// Every vehicle's law with its parameters, by id (what an external
+    /// controller applies to reproduce the built-in run).
+    pub fn laws(&self) -> Vec<Law> {
+        self.vehicles
+            .iter()
+            .map(|v| Law::new(v.law, v.role))
+            .collect()
     }
 
     /// Vehicles per role.
