@@ -2,9 +2,9 @@
 //! the built-in law of their roster entry, through the bus.
 //!
 //! ```sh
+//! cargo build --release --example external_controller
 //! platoon launch launch/ring.toml --external 3 --listen tcp/127.0.0.1:7450 --run demo &
-//! cargo run --release --example external_controller -- --run demo \
-//!     --connect tcp/127.0.0.1:7450 --vehicles 3
+//! target/release/examples/external_controller --run demo --connect tcp/127.0.0.1:7450 --vehicles 3
 //! ```
 //!
 //! The recording is then byte-identical to the run without `--external`:
