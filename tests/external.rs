@@ -420,3 +420,186 @@ fn a_whole_vehicle_outside_the_launcher_joins_the_run_byte_for_byte() {
     ));
     common::assert_bad_input(&output, "vehicle 3 is both --outside");
 }
+
+/// A message another program slips onto the bus: its key and payload.
+type Forged = (String, Vec<u8>);
+
+/// Vehicle 3 of a 600-step run, external: the test is its controller (the
+/// built-in law) and, at step 50, before it answers, publishes `forge`'s
+/// messages through its own session, so they reach the run before vehicle
+/// 3's step-51 state does. The launcher's output and the recording.
+fn forged_run(
+    name: &'static str,
+    hosting: &str,
+    forge: fn(&str) -> Vec<Forged>,
+) -> (Output, tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let recording = dir.path().join("forged.mcap");
+    let sets = ["duration=60", "warmup=5"];
+    let extra = ["--external", "3", "--hosting", hosting];
+    let launch = spawn_launch(&sets, &extra, &endpoint, name, &recording);
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    runtime.block_on(async {
+        use zenoh::Wait;
+        let session = client(&endpoint).await;
+        let spec = spec::fetch(&session, name, Duration::from_secs(30))
+            .await
+            .unwrap();
+        let laws = spec.roster.laws();
+        // Declared before the run starts: a client's first `put` on a key
+        // may go nowhere while Zenoh still learns who subscribes to it.
+        let mut forged = Vec::new();
+        for (key, payload) in forge(name) {
+            let publisher = platoon_nodes::bus::lockstep_publisher(&session, key).await;
+            forged.push((publisher.unwrap(), payload));
+        }
+        let ended = controller::drive(&session, &spec, &[3], move |o| {
+            if o.step == 50 {
+                for (publisher, payload) in &forged {
+                    publisher.put(payload.clone()).wait().unwrap();
+                }
+            }
+            built_in(o, &laws[o.id as usize])
+        })
+        .await
+        .unwrap();
+        drop(ended);
+        session.close().await.unwrap();
+    });
+    (wait(launch), dir, recording)
+}
+
+#[test]
+fn forged_states_and_ticks_outside_the_lockstep_change_nothing() {
+    use platoon_messages::{codec, topics, Tick, VehicleState};
+    let forge = |run: &str| {
+        let state = |id, step| VehicleState {
+            id,
+            step,
+            t: 0.0,
+            x: 1.0,
+            v: 30.0,
+            a: 0.0,
+        };
+        let tick = |step| Tick { step, t: 0.0 };
+        vec![
+            // Once this stalled the run and landed in the recording; 26 is
+            // read across the seam of workers:2 (by 27).
+            (
+                topics::vehicle_state(run, 2),
+                codec::encode(&state(2, u64::MAX)),
+            ),
+            (
+                topics::vehicle_state(run, 26),
+                codec::encode(&state(26, u64::MAX)),
+            ),
+            (topics::vehicle_state(run, 4), codec::encode(&state(4, 400))),
+            (topics::clock(run), codec::encode(&tick(7))),
+            (topics::clock(run), codec::encode(&tick(1 << 40))),
+        ]
+    };
+    let dir = tempfile::tempdir().unwrap();
+    let inline = dir.path().join("inline.mcap");
+    let mut expected = json(&platoon(&with_sets(
+        "run",
+        &["duration=60", "warmup=5"],
+        &["--record", path_str(&inline)],
+    )));
+    expected["external"] = serde_json::json!([3]);
+    for (name, hosting) in [("forged-tasks", "tasks"), ("forged-workers", "workers:2")] {
+        let (output, _dir, recording) = forged_run(name, hosting, forge);
+        let text = stderr(&output);
+        assert!(output.status.success(), "{hosting}: {text}");
+        assert!(text.contains("outside the lockstep's window"), "{text}");
+        assert_eq!(json(&output), expected, "{hosting}");
+        assert!(
+            state_payloads(&recording) == state_payloads(&inline),
+            "{hosting}"
+        );
+        // The recording holds exactly what the run used: it reads as consistent.
+        let analysis = json(&platoon(&["analyze", path_str(&recording), "--json"]));
+        assert_eq!(analysis["mean_speed"], expected["mean_speed"]);
+    }
+}
+
+#[test]
+fn two_different_states_of_one_vehicle_and_step_end_the_run_naming_them() {
+    use platoon_messages::{codec, topics, VehicleState};
+    // Copies of vehicle 3's states of steps 50 and 51 with other values,
+    // sent as its step-50 observation comes: the clock is then collecting
+    // step 50 (and sees a second state of 50) or 51 (and sees the forged 51
+    // before the real one, which waits for this controller's command).
+    let forge = |run: &str| {
+        // Well-formed (its step's time, finite values): only their values lie.
+        let forged = |step: u64| VehicleState {
+            id: 3,
+            step,
+            t: step as f64 * 0.1,
+            x: 1.0,
+            v: 30.0,
+            a: 0.0,
+        };
+        let key = topics::vehicle_state(run, 3);
+        vec![
+            (key.clone(), codec::encode(&forged(50))),
+            (key, codec::encode(&forged(51))),
+        ]
+    };
+    let (output, _dir, recording) = forged_run("forged-twin", "tasks", forge);
+    assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
+    let text = stderr(&output);
+    assert!(
+        text.contains("two different states of vehicle 3 at step 50")
+            || text.contains("two different states of vehicle 3 at step 51"),
+        "{text}"
+    );
+    // The recording is closed and readable (it keeps the first copy it got).
+    let info = platoon(&["info", path_str(&recording)]);
+    assert!(info.status.success(), "{}", stderr(&info));
+}
+
+#[test]
+fn a_second_clock_for_a_live_run_refuses_to_start() {
+    // The first run waits for an observer, so it is surely live.
+    let endpoint = free_endpoint();
+    let sets = ["duration=10", "warmup=5"];
+    let first = Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(with_sets(
+            "launch",
+            &sets,
+            &["--run", "dup", "--listen", &endpoint],
+        ))
+        .args(["--observers", "1", "--no-record"])
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    let second = platoon(&with_sets(
+        "launch",
+        &sets,
+        &["--run", "dup", "--connect", &endpoint, "--no-record"],
+    ));
+    assert_eq!(second.status.code(), Some(1), "{}", stderr(&second));
+    assert!(
+        stderr(&second).contains("run dup already has a clock on this network"),
+        "{}",
+        stderr(&second)
+    );
+    // The first run is untouched: its observer comes, and it ends well.
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let output = runtime.block_on(async {
+        let session = client(&endpoint).await;
+        let _token = session
+            .liveliness()
+            .declare_token(platoon_messages::topics::alive("dup", "observer/test"))
+            .await
+            .unwrap();
+        tokio::task::spawn_blocking(move || wait(first))
+            .await
+            .unwrap()
+    });
+    assert!(output.status.success(), "{}", stderr(&output));
+}

@@ -105,6 +105,7 @@ pub async fn run(
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<ClockReport> {
     let run = spec.run.as_str();
+    refuse_a_second_clock(session, run).await?;
     let _roster = crate::spec::serve(session, spec).await?;
     let (events, inbox) = mpsc::unbounded_channel();
     let _listening = listen(session, run, events).await?;
@@ -129,6 +130,28 @@ pub async fn run(
     tokio::pin!(cancel);
     let outcome = clock.steps(&mut progress, &mut cancel).await;
     clock.finish(outcome).await
+}
+
+/// A run has one clock: if another clock's token for `run` is live on the
+/// network, this one refuses to start (it would serve another roster, and
+/// its Hellos and errors would reach the other run's nodes).
+async fn refuse_a_second_clock(session: &Session, run: &str) -> anyhow::Result<()> {
+    let replies = session
+        .liveliness()
+        .get(topics::alive(run, "clock"))
+        .timeout(Duration::from_millis(500))
+        .await
+        .map_err(zerr)?;
+    if let Ok(reply) = replies.recv_async().await {
+        if reply.result().is_ok() {
+            bail!(
+                "run {run} already has a clock on this network (its token {} is live): \
+                 choose another --run",
+                topics::alive(run, "clock")
+            );
+        }
+    }
+    Ok(())
 }
 
 /// The clock's subscriptions: every vehicle's state, the ready answers,
@@ -269,7 +292,7 @@ impl Clock<'_> {
                     pause = (pause * 2).min(HELLO_LAST);
                 }
                 event = self.inbox.recv() => match event {
-                    Some(Event::State(s)) => self.lockstep.receive(&s, 0),
+                    Some(Event::State(s)) => self.receive(&s, 0)?,
                     Some(Event::Ready(node)) => {
                         self.recorder_ready |= node == RECORDER_NODE;
                         expected.remove(&node);
@@ -335,7 +358,7 @@ impl Clock<'_> {
                     };
                     bail!("step {next}: no state from vehicle(s) {missing:?} within {timeout:?}{controllers}")
                 }
-                Ok(Some(Event::State(s))) => self.lockstep.receive(&s, next),
+                Ok(Some(Event::State(s))) => self.receive(&s, next)?,
                 // A recorder the run does not wait for may come and go.
                 // `vehicle/3`, or a host's `vehicles/0-99`.
                 Ok(Some(Event::Left(node)))
@@ -364,6 +387,28 @@ impl Clock<'_> {
             }
         }
         Ok(())
+    }
+
+    /// A state for the step being collected; a different second state of
+    /// one vehicle and step fails the run, and a state of a later step
+    /// (none can be sent before this step completes) is counted and logged.
+    fn receive(&mut self, state: &VehicleState, step: u64) -> anyhow::Result<()> {
+        match self.lockstep.receive(state, step) {
+            Receipt::Taken | Receipt::Earlier => Ok(()),
+            Receipt::Conflict => bail!(
+                "two different states of vehicle {} at step {}",
+                state.id,
+                state.step
+            ),
+            Receipt::Outside => {
+                let what = format!(
+                    "a state of vehicle {} for step {}, outside the lockstep's window",
+                    state.id, state.step
+                );
+                self.malformed.note("the clock", "state", &what);
+                Ok(())
+            }
+        }
     }
 
     /// Who the handshake still waits for, at most ten of them.
@@ -463,10 +508,23 @@ const HELLO_LAST: Duration = Duration::from_millis(500);
 /// than the recorder waits for the last states.
 const FAREWELL: Duration = Duration::from_secs(5);
 
+/// What became of a state the clock received.
+enum Receipt {
+    Taken,
+    /// Of an earlier step, or the same state again (Hello's repeats).
+    Earlier,
+    /// A second, different state of one vehicle and step.
+    Conflict,
+    /// Of a later step, or of no vehicle of the run.
+    Outside,
+}
+
 /// The states of the step being collected.
 struct Lockstep {
     step: u64,
     states: Vec<Kinematics>,
+    /// The states of the step completed before.
+    previous: Vec<Kinematics>,
     have: Vec<bool>,
     count: usize,
 }
@@ -476,6 +534,7 @@ impl Lockstep {
         Lockstep {
             step: 0,
             states: vec![Kinematics::default(); n],
+            previous: vec![Kinematics::default(); n],
             have: vec![false; n],
             count: 0,
         }
@@ -483,18 +542,36 @@ impl Lockstep {
 
     /// Starts collecting the next step.
     fn expect(&mut self) {
+        std::mem::swap(&mut self.states, &mut self.previous);
         self.step += 1;
         self.have.iter_mut().for_each(|h| *h = false);
         self.count = 0;
     }
 
-    fn receive(&mut self, s: &VehicleState, step: u64) {
+    fn receive(&mut self, s: &VehicleState, step: u64) -> Receipt {
         let i = s.id as usize;
-        if s.step == step && step == self.step && i < self.have.len() && !self.have[i] {
-            self.have[i] = true;
-            self.states[i] = Kinematics::from(s);
-            self.count += 1;
+        if i >= self.have.len() || s.step > step {
+            return Receipt::Outside;
         }
+        let state = Kinematics::from(s);
+        // A copy of the step just completed is checked too: a forged state
+        // taken first must not pass for the real one that comes after it.
+        let held = match (step == self.step, s.step == step) {
+            (true, true) if self.have[i] => Some(&self.states[i]),
+            (true, true) => None,
+            (true, false) if s.step + 1 == step && step > 0 => Some(&self.previous[i]),
+            _ => return Receipt::Earlier,
+        };
+        if let Some(held) = held {
+            return match held.same_bits(&state) {
+                true => Receipt::Earlier,
+                false => Receipt::Conflict,
+            };
+        }
+        self.have[i] = true;
+        self.states[i] = state;
+        self.count += 1;
+        Receipt::Taken
     }
 
     fn complete(&self) -> bool {

@@ -155,7 +155,8 @@ impl Host {
         // every node computes them from the roster alike.
         for i in 0..host.vehicles.len() {
             let id = host.vehicles[i].id();
-            host.deliver(id, 0, host.shared.initial[id as usize]);
+            host.deliver(id, 0, host.shared.initial[id as usize])
+                .expect("the initial states agree");
         }
         host.pending.clear();
         Ok(host)
@@ -170,23 +171,44 @@ impl Host {
 
     /// Gives vehicle `id`'s state at `step` to the hosted vehicles that
     /// read it.
-    fn deliver(&mut self, id: u32, step: u64, state: Kinematics) {
+    /// A state that contradicts one held is `Err`; one outside the
+    /// lockstep's window is counted and logged.
+    fn deliver(&mut self, id: u32, step: u64, state: Kinematics) -> Result<(), String> {
         let Some(readers) = self.readers.get(id as usize) else {
-            return;
+            return Ok(());
         };
+        let mut outside = false;
         for &r in readers {
-            self.vehicles[r as usize].receive(id, step, state);
-            self.pending.push(r as usize);
+            match self.vehicles[r as usize].receive(id, step, state)? {
+                true => self.pending.push(r as usize),
+                false => outside = true,
+            }
         }
+        if outside {
+            let what =
+                format!("a state of vehicle {id} for step {step}, outside the lockstep's window");
+            self.malformed.note(&self.name, "state", &what);
+        }
+        Ok(())
     }
 
     fn handle(&mut self, event: Event) -> Answer {
         let mut answer = Answer::default();
         match event {
-            Event::State(s) => self.deliver(s.id, s.step, Kinematics::from(&s)),
+            Event::State(s) => {
+                if let Err(why) = self.deliver(s.id, s.step, Kinematics::from(&s)) {
+                    answer.ended = Some(Ended::Aborted(why.clone()));
+                    answer.failure = Some(why);
+                }
+            }
             Event::Tick(t) => {
+                let mut due = 0;
                 for vehicle in &mut self.vehicles {
-                    vehicle.tick(t.step);
+                    due += usize::from(vehicle.tick(t.step));
+                }
+                if due == 0 && !self.vehicles.is_empty() {
+                    let what = format!("a tick for step {}, which no hosted vehicle is at", t.step);
+                    self.malformed.note(&self.name, "clock", &what);
                 }
                 // Popped from the back: the lowest index steps first.
                 self.pending.extend((0..self.vehicles.len()).rev());
@@ -248,7 +270,8 @@ impl Host {
             let Some(state) = vehicle.try_step(&self.shared) else {
                 continue;
             };
-            self.deliver(state.id, state.step, Kinematics::from(&state));
+            self.deliver(state.id, state.step, Kinematics::from(&state))
+                .expect("a hosted vehicle's state is its only one");
             if external {
                 // Its next observation may be due at once.
                 self.pending.push(i);

@@ -34,17 +34,19 @@ impl Neighbours {
 
     /// Stores a state; false when `id` is not a neighbour. A late copy of
     /// an older step (a step-0 state answering a repeated Hello) never
-    /// replaces a newer state in its slot.
-    pub fn insert(&mut self, id: u32, step: u64, state: Kinematics) -> bool {
-        match self.index(id, step) {
-            Some(i) => {
-                if self.slots[i].is_none_or(|(held, _)| held <= step) {
-                    self.slots[i] = Some((step, state));
-                }
-                true
-            }
-            None => false,
+    /// replaces a newer state in its slot; `Err` when a different state of
+    /// the same vehicle and step is already held (two publishers of one
+    /// vehicle: never a silent pick). Values compare bit for bit.
+    pub fn insert(&mut self, id: u32, step: u64, state: Kinematics) -> Result<bool, ()> {
+        let Some(i) = self.index(id, step) else {
+            return Ok(false);
+        };
+        match self.slots[i] {
+            Some((held, old)) if held == step && !old.same_bits(&state) => return Err(()),
+            Some((held, _)) if held > step => {}
+            _ => self.slots[i] = Some((step, state)),
         }
+        Ok(true)
     }
 
     /// The state of `id` at `step`, if held.
@@ -69,22 +71,25 @@ mod tests {
     fn holds_two_steps_and_forgets_older_ones() {
         let mut n = Neighbours::new(vec![3, 7], 2);
         let s = |x| Kinematics { x, v: 0.0, a: 0.0 };
-        assert!(n.insert(3, 0, s(1.0)));
-        assert!(!n.insert(5, 0, s(1.0)));
+        assert_eq!(n.insert(3, 0, s(1.0)), Ok(true));
+        assert_eq!(n.insert(5, 0, s(1.0)), Ok(false));
+        // The same state again is no conflict; another one is.
+        assert_eq!(n.insert(3, 0, s(1.0)), Ok(true));
+        assert_eq!(n.insert(3, 0, s(1.25)), Err(()));
         assert!(!n.complete(0));
         assert_eq!(n.get(7, 0), None);
-        n.insert(7, 0, s(2.0));
+        n.insert(7, 0, s(2.0)).unwrap();
         assert!(n.complete(0));
         // Vehicle 3 runs one step ahead: both steps are held.
-        n.insert(3, 1, s(1.5));
+        n.insert(3, 1, s(1.5)).unwrap();
         assert_eq!(n.get(3, 0), Some(s(1.0)));
         assert_eq!(n.get(3, 1), Some(s(1.5)));
         // Step 2 overwrites step 0.
-        n.insert(3, 2, s(2.5));
+        n.insert(3, 2, s(2.5)).unwrap();
         assert_eq!(n.get(3, 0), None);
         assert_eq!(n.get(3, 2), Some(s(2.5)));
         // A late copy of step 0 does not overwrite step 2.
-        n.insert(3, 0, s(1.0));
+        n.insert(3, 0, s(1.0)).unwrap();
         assert_eq!(n.get(3, 2), Some(s(2.5)));
         assert_eq!(n.get(3, 0), None);
     }

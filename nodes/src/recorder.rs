@@ -127,6 +127,8 @@ struct Recorder {
     started: usize,
     finished: usize,
     current_step: u64,
+    /// The last tick recorded.
+    last_tick: Option<u64>,
     malformed: Malformed,
     batch: Batch,
     /// Where batches go; taken when the recording is finished.
@@ -160,6 +162,7 @@ impl Recorder {
             started: 0,
             finished: 0,
             current_step: 0,
+            last_tick: None,
             malformed: Malformed::default(),
             batch: Batch::default(),
             to_writer: Some(to_writer),
@@ -192,10 +195,18 @@ impl Recorder {
                 Err(e) => self.malformed.note("the recorder", key, &e),
             },
             Some(Channel::Clock) => match codec::decode::<Tick>(payload) {
-                Ok(tick) => {
+                Ok(tick) if self.tick_due(tick.step) => {
+                    self.last_tick = Some(tick.step);
                     let log_time = self.spec.log_time(tick.step);
                     self.batch.push(Channel::Clock, log_time, payload);
                     self.hand_over();
+                }
+                Ok(tick) => {
+                    let what = format!(
+                        "a tick for step {}, outside the lockstep's window",
+                        tick.step
+                    );
+                    self.malformed.note("the recorder", key, &what)
                 }
                 Err(e) => self.malformed.note("the recorder", key, &e),
             },
@@ -245,10 +256,25 @@ impl Recorder {
     /// step-0 state at every Hello); the last step's of every vehicle means
     /// all are in.
     fn state(&mut self, state: VehicleState, payload: &[u8]) -> Answer {
-        let last = &mut self.last_step[state.id as usize];
+        let last = self.last_step[state.id as usize];
         if last.is_some_and(|l| state.step <= l) {
             return Answer::default();
         }
+        // Each vehicle's next step, or a first state no later than the
+        // clock allows: anything else no node of the run sent.
+        let due = match (last, self.last_tick) {
+            (Some(l), _) => state.step == l + 1,
+            (None, tick) => state.step <= tick.map_or(0, |t| t + 1),
+        };
+        if !due || state.step > self.spec.scenario.steps() {
+            let what = format!(
+                "a state of vehicle {} for step {}, outside the lockstep's window",
+                state.id, state.step
+            );
+            self.malformed.note("the recorder", "state", &what);
+            return Answer::default();
+        }
+        let last = &mut self.last_step[state.id as usize];
         self.started += usize::from(last.is_none());
         *last = Some(state.step);
         self.current_step = self.current_step.max(state.step);
@@ -265,6 +291,12 @@ impl Recorder {
                 ..Ending::default()
             }),
         }
+    }
+
+    /// The tick the lockstep sends next: the one after the last recorded
+    /// (any before the last step, for a recorder that came late).
+    fn tick_due(&self, step: u64) -> bool {
+        step < self.spec.scenario.steps() && self.last_tick.is_none_or(|t| step == t + 1)
     }
 
     /// Vehicles whose last state is not in (at most ten named), if any.
@@ -585,10 +617,42 @@ mod tests {
     }
 
     #[test]
+    fn states_and_ticks_outside_the_lockstep_are_counted_not_recorded() {
+        let (mut r, batches) = recorder();
+        let clock = topics::clock("r");
+        let tick = |step| codec::encode(&Tick { step, t: 0.0 });
+        for id in 0..3 {
+            let (key, payload) = state(&r, id, 0);
+            r.handle(&key, &payload);
+        }
+        // A forged far-future state and far-future or repeated ticks.
+        let (key, payload) = state(&r, 1, u64::MAX);
+        r.handle(&key, &payload);
+        r.handle(&clock, &tick(0));
+        r.handle(&clock, &tick(0));
+        r.handle(&clock, &tick(7));
+        let (key, payload) = state(&r, 2, 2);
+        r.handle(&key, &payload);
+        assert_eq!(r.malformed.total(), 4);
+        // The next step of each vehicle and the next tick are recorded.
+        let (key, payload) = state(&r, 2, 1);
+        r.handle(&key, &payload);
+        r.handle(&clock, &tick(1));
+        r.finish();
+        let records: usize = batches.iter().map(|b| b.records.len()).sum();
+        assert_eq!(records, 3 + 1 + 1 + 1);
+    }
+
+    #[test]
     fn stop_waits_for_the_last_states() {
         let (mut r, batches) = recorder();
         let mut ending = Ending::default();
         assert!(!ending.begun());
+        // A recorder that came late: the last tick, then the last states.
+        r.handle(
+            &topics::clock("r"),
+            &codec::encode(&Tick { step: 1, t: 0.1 }),
+        );
         for id in 0..2 {
             let (key, payload) = state(&r, id, 2);
             assert_eq!(r.handle(&key, &payload).ending, None);
@@ -615,7 +679,7 @@ mod tests {
         assert_eq!(ending.verdict(), Ended::Stopped);
         r.finish();
         let count: usize = batches.iter().map(|b| b.records.len()).sum();
-        assert_eq!(count, 4);
+        assert_eq!(count, 5);
     }
 
     #[test]
@@ -629,6 +693,10 @@ mod tests {
         assert_eq!(ending.grace(), GRACE);
         let aborted = Ended::Aborted("the clock left the run".into());
         assert_eq!(ending.verdict(), aborted);
+        r.handle(
+            &topics::clock("r"),
+            &codec::encode(&Tick { step: 1, t: 0.1 }),
+        );
         for id in 0..3 {
             let (key, payload) = state(&r, id, 2);
             if let Some(news) = r.handle(&key, &payload).ending {

@@ -100,14 +100,33 @@ impl Vehicle {
         self.neighbours.ids()
     }
 
-    /// A neighbour's state (states of vehicles it does not read are ignored).
-    pub(crate) fn receive(&mut self, id: u32, step: u64, state: Kinematics) {
-        self.neighbours.insert(id, step, state);
+    /// A neighbour's state. `Ok(false)` when it is ignored: a vehicle it
+    /// does not read, or a step outside the lockstep's window (a neighbour
+    /// is never more than one step ahead: its next step needs this
+    /// vehicle's state). `Err` when it contradicts a state held.
+    pub(crate) fn receive(
+        &mut self,
+        id: u32,
+        step: u64,
+        state: Kinematics,
+    ) -> Result<bool, String> {
+        if step > self.step + 1 {
+            return Ok(false);
+        }
+        self.neighbours
+            .insert(id, step, state)
+            .map_err(|()| format!("two different states of vehicle {id} at step {step}"))
     }
 
-    /// Tick `step`: step once the states it reads are in.
-    pub(crate) fn tick(&mut self, step: u64) {
-        self.tick = Some(step);
+    /// Tick `step`: step once the states it reads are in. Only the tick of
+    /// the step it holds counts (false for any other: the clock's next tick
+    /// needs this vehicle's next state).
+    pub(crate) fn tick(&mut self, step: u64) -> bool {
+        let due = step == self.step;
+        if due {
+            self.tick = Some(step);
+        }
+        due
     }
 
     /// The answer to Hello before the start: its step-0 state, and whether
@@ -264,11 +283,11 @@ mod tests {
         assert_eq!((state.id, state.step, state.x), (3, 0, shared.initial[3].x));
         assert!(!ready);
         // The tick alone does not step: the neighbours' states are missing.
-        v.tick(0);
+        assert!(v.tick(0));
         assert_eq!(v.try_step(&shared), None);
         for &j in &reads {
             assert_eq!(v.try_step(&shared), None);
-            v.receive(j, 0, shared.initial[j as usize]);
+            v.receive(j, 0, shared.initial[j as usize]).unwrap();
         }
         assert!(v.hello(&shared).unwrap().1);
         let state = v.try_step(&shared).expect("the step-1 state");

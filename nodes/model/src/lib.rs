@@ -59,6 +59,14 @@ pub struct Kinematics {
     pub a: f64,
 }
 
+impl Kinematics {
+    /// The same state to the bit (NaN included): how two copies of one
+    /// vehicle's state at one step are compared.
+    pub fn same_bits(&self, other: &Kinematics) -> bool {
+        [self.x, self.v, self.a].map(f64::to_bits) == [other.x, other.v, other.a].map(f64::to_bits)
+    }
+}
+
 impl From<&platoon_messages::VehicleState> for Kinematics {
     fn from(state: &platoon_messages::VehicleState) -> Kinematics {
         Kinematics {
