@@ -81,10 +81,17 @@ fn an_observer_holds_the_start_and_sees_every_state() {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let output = runtime.block_on(async {
         let record = seen.clone();
-        let _observer = observe(&endpoint, "observed", "test", move |s| {
+        let (_session, _subscriber, token) = observe(&endpoint, "observed", "test", move |s| {
             record.lock().unwrap().insert((s.id, s.step));
         })
         .await;
+        // It leaves once it has all it came for; the launcher waits (5 s at
+        // most) for observers that held the start to leave before it closes.
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
+        while seen.lock().unwrap().len() < 55 * 201 && std::time::Instant::now() < deadline {
+            tokio::time::sleep(Duration::from_millis(10)).await;
+        }
+        drop(token);
         tokio::task::spawn_blocking(move || launcher.wait_with_output().unwrap())
             .await
             .unwrap()

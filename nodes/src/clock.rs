@@ -126,6 +126,7 @@ pub async fn run(
         malformed: Malformed::default(),
         recorder_ready: false,
         recorder_left: false,
+        observers: BTreeSet::new(),
     };
     tokio::pin!(cancel);
     let outcome = clock.steps(&mut progress, &mut cancel).await;
@@ -228,6 +229,8 @@ struct Clock<'a> {
     /// The recorder answered the handshake, and its token vanished.
     recorder_ready: bool,
     recorder_left: bool,
+    /// The observers present (their tokens).
+    observers: BTreeSet<String>,
 }
 
 impl Clock<'_> {
@@ -271,7 +274,6 @@ impl Clock<'_> {
         if self.options.expect_recorder {
             expected.insert(RECORDER_NODE.to_string());
         }
-        let mut observers = BTreeSet::new();
         let wanted = self.options.observers as usize;
         let timeout = self.options.startup_timeout;
         let started = Instant::now();
@@ -279,13 +281,13 @@ impl Clock<'_> {
         // answer storm must not outgrow the time it takes to deliver.
         let mut pause = HELLO_FIRST;
         let mut hello = tokio::time::Instant::now();
-        while !(expected.is_empty() && self.lockstep.complete() && observers.len() >= wanted) {
+        while !(expected.is_empty() && self.lockstep.complete() && self.observers.len() >= wanted) {
             tokio::select! {
                 biased;
                 why = cancel.as_mut() => bail!("interrupted by {why} during the handshake"),
                 _ = tokio::time::sleep_until(hello) => {
                     if started.elapsed() > timeout {
-                        bail!("handshake timed out after {timeout:?}: {}", self.missing(&expected, observers.len()));
+                        bail!("handshake timed out after {timeout:?}: {}", self.missing(&expected, self.observers.len()));
                     }
                     self.publish(&self.control, &Control::Hello).await?;
                     hello = tokio::time::Instant::now() + pause;
@@ -298,12 +300,12 @@ impl Clock<'_> {
                         expected.remove(&node);
                     }
                     Some(Event::Arrived(node)) if node.starts_with(OBSERVER) => {
-                        observers.insert(node);
+                        self.observers.insert(node);
                     }
                     Some(Event::Arrived(_)) => {}
                     Some(Event::Left(node)) => {
                         self.recorder_left |= node == RECORDER_NODE;
-                        observers.remove(&node);
+                        self.observers.remove(&node);
                     }
                     Some(Event::Failed(message)) => bail!("{message}"),
                     Some(Event::Malformed { key, what }) => self.malformed.note("the clock", &key, &what),
@@ -372,13 +374,15 @@ impl Clock<'_> {
                     let id = &node[CONTROLLER.len()..];
                     bail!("the controller of vehicle {id} left the run at step {next}")
                 }
-                Ok(Some(Event::Left(node))) if node.starts_with(OBSERVER) => tracing::warn!(
-                    "{} left the run at step {next} (it quit, or Zenoh closed a link that \
-                     could not keep up with the lockstep)",
-                    node.replace('/', " ")
-                ),
+                Ok(Some(Event::Left(node))) if node.starts_with(OBSERVER) => {
+                    tracing::warn!("{} left the run at step {next}", node.replace('/', " "));
+                    self.observers.remove(&node);
+                }
                 Ok(Some(Event::Left(node))) => self.recorder_left |= node == RECORDER_NODE,
                 Ok(Some(Event::Failed(message))) => bail!("{message}"),
+                Ok(Some(Event::Arrived(node))) if node.starts_with(OBSERVER) => {
+                    self.observers.insert(node);
+                }
                 Ok(Some(Event::Ready(_) | Event::Arrived(_))) => {}
                 Ok(Some(Event::Malformed { key, what })) => {
                     self.malformed.note("the clock", &key, &what)
@@ -448,7 +452,7 @@ impl Clock<'_> {
         match outcome {
             Ok(started) => {
                 self.publish(&self.control, &Control::Stop).await?;
-                self.see_the_recorder_off().await;
+                self.see_them_off().await;
                 let per_vehicle = self.metrics.per_vehicle();
                 Ok(ClockReport {
                     summary: Summary::new(&self.spec.scenario, &self.spec.roster, per_vehicle),
@@ -462,30 +466,42 @@ impl Clock<'_> {
                 let _ = self
                     .publish(&self.control, &Control::Error { message })
                     .await;
-                self.see_the_recorder_off().await;
+                self.see_them_off().await;
                 Err(error)
             }
         }
     }
 
     /// Waits, at most [`FAREWELL`], for the recorder the run waited for
-    /// (and that answered the handshake) to leave. Nodes started by hand
-    /// connect to the clock, so it may be what routes the last states to
-    /// the recorder: closing at once could drop them while Stop, published
-    /// on another thread, got through.
-    async fn see_the_recorder_off(&mut self) {
-        if !self.options.expect_recorder || !self.recorder_ready || self.recorder_left {
+    /// (and that answered the handshake) and the observers it waited for to
+    /// leave. Nodes started by hand and observers connect to the clock's
+    /// session, so it may be what routes the last states to them: closing
+    /// at once could drop those still queued while Stop, published on
+    /// another thread, got through.
+    async fn see_them_off(&mut self) {
+        let mut recorder =
+            self.options.expect_recorder && self.recorder_ready && !self.recorder_left;
+        if self.options.observers == 0 {
+            self.observers.clear();
+        }
+        if !recorder && self.observers.is_empty() {
             return;
         }
         let left = async {
             while let Some(event) = self.inbox.recv().await {
-                if matches!(event, Event::Left(node) if node == RECORDER_NODE) {
-                    return;
+                if let Event::Left(node) = event {
+                    recorder &= node != RECORDER_NODE;
+                    self.observers.remove(&node);
+                    if !recorder && self.observers.is_empty() {
+                        return;
+                    }
                 }
             }
         };
         if tokio::time::timeout(FAREWELL, left).await.is_err() {
-            tracing::warn!("the recorder did not leave within {FAREWELL:?} of the end");
+            tracing::warn!(
+                "the recorder or an observer did not leave within {FAREWELL:?} of the end"
+            );
         }
     }
 }
