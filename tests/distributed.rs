@@ -713,3 +713,33 @@ fn hand_started_nodes_without_endpoints_are_told_what_to_pass() {
         );
     }
 }
+
+#[test]
+fn bad_endpoints_and_zenoh_configurations_are_bad_input() {
+    let dir = temp();
+    let garbage = dir.path().join("bad.json5");
+    std::fs::write(&garbage, "{ mode: ").unwrap();
+    let cases: [(&[&str], &str); 4] = [
+        (&["--listen", "nonsense"], "--listen nonsense is not a Zenoh endpoint (Endpoints must be of the form <protocol>/<address>"),
+        (&["--connect", "tls/127.0.0.1:7447"], "--connect tls/127.0.0.1:7447: this build speaks only tcp (Zenoh's tls transport is not built in)"),
+        (&["--zenoh-config", path_str(&garbage)], "Zenoh configuration"),
+        (&["--zenoh-config", "no/such.json5"], "cannot read Zenoh configuration no/such.json5"),
+    ];
+    for (args, message) in cases {
+        let mut all = vec!["launch", "launch/ring.toml", "--no-record"];
+        all.extend_from_slice(args);
+        common::assert_bad_input(&platoon(&all), message);
+    }
+    // The same for a node started by hand.
+    let output = platoon(&[
+        "node",
+        "recorder",
+        "--run",
+        "r",
+        "--out",
+        "x.mcap",
+        "--connect",
+        "udp/1",
+    ]);
+    common::assert_bad_input(&output, "--connect udp/1");
+}

@@ -26,6 +26,16 @@ impl BusArgs {
                     path.display()
                 )));
             }
+            // Checked here so that its errors are bad input (exit 2).
+            zenoh::Config::from_file(path).map_err(|e| {
+                let why = without_location(&e);
+                crate::bad_input(format!("Zenoh configuration {}: {why}", path.display()))
+            })?;
+        }
+        for (flag, endpoints) in [("--listen", &self.listen), ("--connect", &self.connect)] {
+            for endpoint in endpoints {
+                check_endpoint(flag, endpoint)?;
+            }
         }
         Ok(BusOptions {
             mode,
@@ -36,4 +46,32 @@ impl BusArgs {
             hosts_vehicles: false,
         })
     }
+}
+
+/// An endpoint this build can use: Zenoh's syntax, and TCP (the only
+/// transport compiled in).
+fn check_endpoint(flag: &str, text: &str) -> anyhow::Result<()> {
+    let endpoint: zenoh::config::EndPoint = text.parse().map_err(|e: zenoh::Error| {
+        let why = without_location(&e);
+        crate::bad_input(format!(
+            "{flag} {text} is not a Zenoh endpoint ({why}): expected e.g. tcp/127.0.0.1:7447"
+        ))
+    })?;
+    match endpoint.protocol().as_str() {
+        "tcp" => Ok(()),
+        other => Err(crate::bad_input(format!(
+            "{flag} {text}: this build speaks only tcp (Zenoh's {other} transport is not built in)"
+        ))),
+    }
+}
+
+/// A Zenoh error's text without the source location Zenoh appends
+/// (` at /…/endpoint.rs:615.`).
+fn without_location(error: &dyn std::fmt::Display) -> String {
+    let text = error.to_string();
+    text.split(" at /")
+        .next()
+        .unwrap_or(&text)
+        .trim_end()
+        .to_string()
 }
