@@ -17,7 +17,7 @@ use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
 use crate::clock::CONTROLLER;
-use crate::Ended;
+use crate::{end_once, Ended};
 
 /// Drives vehicles `ids` of `spec`'s run until the run ends: `control` gets
 /// every observation (of any of them: its `id` says which) and returns the
@@ -35,9 +35,7 @@ pub async fn drive(
     // Stop arrives, which after the last step is no abort.
     let observed = Arc::new(AtomicU64::new(0));
     let (ended, mut end) = watch::channel(None::<Ended>);
-    let finish = move |why: Ended| {
-        ended.send_if_modified(|slot| slot.is_none() && slot.replace(why).is_none());
-    };
+    let finish = move |why: Ended| end_once(&ended, why);
     let mut commands = std::collections::BTreeMap::new();
     for &id in ids {
         commands.insert(

@@ -34,7 +34,7 @@ use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample};
 use crate::vehicle::{Shared, Vehicle};
-use crate::{declare_presence, vehicle_node, Ended, Malformed};
+use crate::{declare_presence, end_once, vehicle_node, Ended, Malformed};
 
 /// A message that reached the host.
 #[derive(Debug)]
@@ -340,14 +340,7 @@ impl Node {
             Ok(()) => answer.ended,
         };
         if let Some(ended) = ended {
-            // The first end counts.
-            self.ended.send_if_modified(|slot| {
-                let first = slot.is_none();
-                if first {
-                    *slot = Some(ended);
-                }
-                first
-            });
+            end_once(&self.ended, ended);
         }
     }
 

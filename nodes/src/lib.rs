@@ -47,6 +47,18 @@ pub enum Ended {
     Aborted(String),
 }
 
+/// Notes how a node's run ended: the first end counts (a Stop overtaken by
+/// the clock's departure, an Error after a failed publication...).
+pub(crate) fn end_once(slot: &tokio::sync::watch::Sender<Option<Ended>>, ended: Ended) {
+    slot.send_if_modified(|held| {
+        let first = held.is_none();
+        if first {
+            *held = Some(ended);
+        }
+        first
+    });
+}
+
 /// Node names as they appear in liveliness tokens and `Ready` messages.
 pub(crate) fn vehicle_node(id: u32) -> String {
     format!("vehicle/{id}")
