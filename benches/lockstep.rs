@@ -124,12 +124,12 @@ async fn raw_vehicle_callback(session: zenoh::Session, i: u32, steps: u64) -> Ra
     });
     let on_state = node.clone();
     let keep = vec![
-        on_sample(&session, format!("raw/state/{pred}"), move |_, p| {
+        on_sample(&session, format!("raw/state/{pred}"), move |_, p, _| {
             on_state(false, decode_step(p))
         })
         .await
         .unwrap(),
-        on_sample(&session, "raw/tick".into(), move |_, p| {
+        on_sample(&session, "raw/tick".into(), move |_, p, _| {
             node(true, decode_tick(p))
         })
         .await
@@ -146,11 +146,11 @@ async fn raw_vehicle_task(session: zenoh::Session, i: u32, steps: u64) -> RawVeh
             &session,
             format!("raw/state/{pred}"),
             events.clone(),
-            |_, p| Some((false, decode_step(p))),
+            |_, p, _| Some((false, decode_step(p))),
         )
         .await
         .unwrap(),
-        forward(&session, "raw/tick".into(), events, |_, p| {
+        forward(&session, "raw/tick".into(), events, |_, p, _| {
             Some((true, decode_tick(p)))
         })
         .await
@@ -178,7 +178,7 @@ async fn raw_vehicle_task(session: zenoh::Session, i: u32, steps: u64) -> RawVeh
 /// at least `settle`, so remote declarations have arrived), then the lockstep.
 async fn raw_clock(session: &zenoh::Session, steps: u64, settle: Duration) -> f64 {
     let (to_clock, mut inbox) = mpsc::unbounded_channel::<(u32, u64)>();
-    let _states = forward(session, "raw/state/*".into(), to_clock, |_, p| {
+    let _states = forward(session, "raw/state/*".into(), to_clock, |_, p, _| {
         Some((
             u32::from_le_bytes(p[0..4].try_into().unwrap()),
             u64::from_le_bytes(p[4..12].try_into().unwrap()),
@@ -335,6 +335,7 @@ async fn launched(hosting: Hosting, record: bool, steps: u64) -> (f64, Option<(u
         hosting,
         record: record.then(|| path.clone()),
         bus: BusOptions::default(),
+        worker_config: None,
         clock: ClockOptions {
             startup_timeout: Duration::from_secs(120),
             ..ClockOptions::default()

@@ -719,11 +719,20 @@ fn bad_endpoints_and_zenoh_configurations_are_bad_input() {
     let dir = temp();
     let garbage = dir.path().join("bad.json5");
     std::fs::write(&garbage, "{ mode: ").unwrap();
-    let cases: [(&[&str], &str); 4] = [
+    let listening = dir.path().join("listening.json5");
+    std::fs::write(
+        &listening,
+        "{ listen: { endpoints: [\"tcp/127.0.0.1:0\"] } }",
+    )
+    .unwrap();
+    let cases: [(&[&str], &str); 6] = [
         (&["--listen", "nonsense"], "--listen nonsense is not a Zenoh endpoint (Endpoints must be of the form <protocol>/<address>"),
-        (&["--connect", "tls/127.0.0.1:7447"], "--connect tls/127.0.0.1:7447: this build speaks only tcp (Zenoh's tls transport is not built in)"),
-        (&["--zenoh-config", path_str(&garbage)], "Zenoh configuration"),
-        (&["--zenoh-config", "no/such.json5"], "cannot read Zenoh configuration no/such.json5"),
+        (&["--connect", "udp/127.0.0.1:7447"], "--connect udp/127.0.0.1:7447: this build speaks tcp and tls (Zenoh's udp transport is not built in)"),
+        (&["--zenoh-config", path_str(&garbage)], "--zenoh-config"),
+        (&["--zenoh-config", "no/such.json5"], "--zenoh-config no/such.json5: cannot read this Zenoh configuration"),
+        (&["--hosting", "workers:2", "--worker-config", "no/such.json5"], "--worker-config no/such.json5: cannot read"),
+        // The launcher's configuration listens: its children need their own.
+        (&["--hosting", "workers:2", "--zenoh-config", path_str(&listening)], "needs --worker-config FILE"),
     ];
     for (args, message) in cases {
         let mut all = vec!["launch", "launch/ring.toml", "--no-record"];

@@ -59,6 +59,16 @@ impl std::str::FromStr for Hosting {
     }
 }
 
+impl std::fmt::Display for Hosting {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Hosting::Tasks => write!(f, "tasks"),
+            Hosting::Workers(k) => write!(f, "workers:{k}"),
+            Hosting::Processes => write!(f, "processes"),
+        }
+    }
+}
+
 /// Everything a launch needs besides the run itself.
 #[derive(Debug, Clone)]
 pub struct LaunchOptions {
@@ -68,6 +78,8 @@ pub struct LaunchOptions {
     pub record: Option<PathBuf>,
     /// The launcher session's Zenoh options (`--listen`, `--connect`, `--zenoh-config`).
     pub bus: BusOptions,
+    /// The Zenoh configuration file of the worker and vehicle processes.
+    pub worker_config: Option<PathBuf>,
     /// How patient the clock is.
     pub clock: ClockOptions,
     /// The `platoon` executable, for worker and vehicle processes.
@@ -97,6 +109,17 @@ fn free_port() -> anyhow::Result<u16> {
     Ok(listener.local_addr()?.port())
 }
 
+/// The protocol of the launcher's link to its child processes: TLS when
+/// the launcher's configuration listens on TLS (a secured run's children
+/// must not be reachable over plain TCP), else TCP.
+fn local_protocol(bus: &BusOptions) -> anyhow::Result<&'static str> {
+    let tls = bus
+        .listen_endpoints()?
+        .iter()
+        .any(|endpoint| endpoint.starts_with("tls/"));
+    Ok(if tls { "tls" } else { "tcp" })
+}
+
 /// Launches `spec` and waits for the end. `progress` hears every finished
 /// step; `cancel` aborts the run (the recording is still closed properly).
 pub async fn launch(
@@ -109,7 +132,7 @@ pub async fn launch(
     let endpoint = match options.hosting {
         Hosting::Tasks => None,
         Hosting::Workers(_) | Hosting::Processes => {
-            let local = format!("tcp/127.0.0.1:{}", free_port()?);
+            let local = format!("{}/127.0.0.1:{}", local_protocol(&bus)?, free_port()?);
             bus.mode = Some("router".into());
             bus.listen.push(local.clone());
             Some(local)
@@ -226,6 +249,10 @@ pub(crate) async fn lockstep(
         .map(|path| RecordingWriter::create(path, spec))
         .transpose()?;
     let session = bus.open().await?;
+    if let Err(e) = clock::refuse_a_second_clock(&session, &spec.run).await {
+        let _ = session.close().await;
+        return Err(e);
+    }
     let nodes = match start(&session) {
         Ok(nodes) => nodes,
         Err(e) => {
@@ -288,7 +315,11 @@ fn spawn_node(
     command
         .arg("node")
         .args(args)
-        .args(["--run", run, "--mode", "client", "--connect", endpoint])
+        .args(["--run", run, "--mode", "client", "--connect", endpoint]);
+    if let Some(config) = &options.worker_config {
+        command.arg("--zenoh-config").arg(config);
+    }
+    command
         .stdin(Stdio::null())
         .stdout(Stdio::null())
         .kill_on_drop(true);

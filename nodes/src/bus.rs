@@ -8,6 +8,8 @@ use zenoh::qos::CongestionControl;
 use zenoh::sample::{Sample, SampleKind};
 use zenoh::{Config, Session};
 
+use crate::ClockId;
+
 /// Converts a Zenoh error (a boxed error that `?` cannot convert).
 pub fn zerr(error: zenoh::Error) -> anyhow::Error {
     anyhow::Error::from_boxed(error)
@@ -80,18 +82,19 @@ pub struct BusOptions {
     pub listen: Vec<String>,
     /// Endpoints to connect to.
     pub connect: Vec<String>,
-    /// A Zenoh JSON5 configuration file; the options above override it.
+    /// A Zenoh JSON5 configuration file: the mode above replaces its mode,
+    /// the endpoints above are added to its own.
     pub config_file: Option<PathBuf>,
     /// The session hosts vehicles that publish from Zenoh's callbacks: the
-    /// data queue gets Zenoh's maximum depth (unless a configuration file
-    /// is given), see [`MAX_VEHICLES_PER_PROCESS`].
+    /// data queue gets Zenoh's maximum depth, see [`MAX_VEHICLES_PER_PROCESS`].
     pub hosts_vehicles: bool,
 }
 
 impl BusOptions {
     /// The Zenoh configuration: the file's, or else one with multicast
     /// scouting off and nothing listening unless asked (a default peer would
-    /// listen on every interface); the options' mode and endpoints on top.
+    /// listen on every interface); the options' mode on top, and their
+    /// endpoints added to the file's.
     pub(crate) fn config(&self) -> anyhow::Result<Config> {
         let mut config = match &self.config_file {
             Some(path) => Config::from_file(path)
@@ -99,6 +102,20 @@ impl BusOptions {
                 .with_context(|| format!("reading Zenoh configuration {}", path.display()))?,
             None => Config::default(),
         };
+        let mode = match &self.mode {
+            Some(mode) => mode.clone(),
+            None => configured_mode(&config),
+        };
+        // Zenoh's defaults listen on every interface: only a file's count.
+        let (mut listen, mut connect) = match &self.config_file {
+            Some(_) => (
+                configured_endpoints(&config, "listen", &mode)?,
+                configured_endpoints(&config, "connect", &mode)?,
+            ),
+            None => (Vec::new(), Vec::new()),
+        };
+        listen.extend(self.listen.iter().cloned());
+        connect.extend(self.connect.iter().cloned());
         let list = |endpoints: &[String]| {
             serde_json::to_string(endpoints).expect("a list of strings serialises")
         };
@@ -108,15 +125,9 @@ impl BusOptions {
                 .map_err(zerr)
                 .with_context(|| format!("setting Zenoh {key} = {value}"))
         };
-        if let Some(mode) = &self.mode {
-            set("mode", format!("\"{mode}\""))?;
-        }
-        if self.config_file.is_none() || !self.listen.is_empty() {
-            set("listen/endpoints", list(&self.listen))?;
-        }
-        if self.config_file.is_none() || !self.connect.is_empty() {
-            set("connect/endpoints", list(&self.connect))?;
-        }
+        set("mode", format!("\"{mode}\""))?;
+        set("listen/endpoints", list(&listen))?;
+        set("connect/endpoints", list(&connect))?;
         if let Some(patience) = self.connect_patience {
             set("connect/timeout_ms", patience.as_millis().to_string())?;
             set(
@@ -126,11 +137,33 @@ impl BusOptions {
         }
         if self.config_file.is_none() {
             set("scouting/multicast/enabled", "false".into())?;
-            if self.hosts_vehicles {
-                set("transport/link/tx/queue/size/data", "16".into())?;
-            }
+        }
+        if self.hosts_vehicles {
+            set("transport/link/tx/queue/size/data", "16".into())?;
         }
         Ok(config)
+    }
+
+    /// The endpoints the session will listen on: the configuration file's
+    /// (for the session's mode) and the options'.
+    pub fn listen_endpoints(&self) -> anyhow::Result<Vec<String>> {
+        let config = self.config()?;
+        configured_endpoints(&config, "listen", &configured_mode(&config))
+    }
+
+    /// The mode the options or the configuration file name, if either does.
+    pub fn named_mode(&self) -> anyhow::Result<Option<String>> {
+        match (&self.mode, &self.config_file) {
+            (Some(mode), _) => Ok(Some(mode.clone())),
+            (None, Some(_)) => Ok(named_mode(&self.config()?)),
+            (None, None) => Ok(None),
+        }
+    }
+
+    /// The endpoints the session will connect to: the file's and the options'.
+    pub fn connect_endpoints(&self) -> anyhow::Result<Vec<String>> {
+        let config = self.config()?;
+        configured_endpoints(&config, "connect", &configured_mode(&config))
     }
 
     /// Opens a session.
@@ -141,6 +174,34 @@ impl BusOptions {
             .map_err(zerr)
             .context("opening the Zenoh session")
     }
+}
+
+/// The mode a configuration names (peer when it names none).
+fn configured_mode(config: &Config) -> String {
+    named_mode(config).unwrap_or_else(|| "peer".into())
+}
+
+/// The mode a configuration names, if it names one.
+fn named_mode(config: &Config) -> Option<String> {
+    let json = config.get_json("mode").ok()?;
+    serde_json::from_str::<Option<String>>(&json).ok().flatten()
+}
+
+/// A configuration's `listen` or `connect` endpoints for `mode`: Zenoh
+/// takes either one list or one per mode (`{router: [...], peer: [...]}`).
+fn configured_endpoints(config: &Config, what: &str, mode: &str) -> anyhow::Result<Vec<String>> {
+    let json = config
+        .get_json(&format!("{what}/endpoints"))
+        .map_err(zerr)?;
+    let value: serde_json::Value = serde_json::from_str(&json)
+        .with_context(|| format!("reading Zenoh {what}/endpoints = {json}"))?;
+    let endpoints = match value {
+        serde_json::Value::Object(mut modes) => modes.remove(mode).unwrap_or_default(),
+        list => list,
+    };
+    let endpoints: Option<Vec<String>> = serde_json::from_value(endpoints)
+        .with_context(|| format!("reading Zenoh {what}/endpoints = {json}"))?;
+    Ok(endpoints.unwrap_or_default())
 }
 
 /// Declares a publisher for the lockstep: never drops (blocking congestion
@@ -167,35 +228,37 @@ fn contain(key: &str, callback: impl FnOnce()) {
     }
 }
 
-/// Subscribes to `key`, calling `handle` with each sample's key and payload.
-/// The callback runs on Zenoh's receiving thread, or, inside one session, on
+/// Subscribes to `key`, calling `handle` with each sample's key, payload
+/// and the clock identity its attachment carries. The callback runs on Zenoh's receiving thread, or, inside one session, on
 /// the publisher's thread: it must not wait for anything but a publication.
 pub async fn on_sample(
     session: &Session,
     key: String,
-    handle: impl Fn(&str, &[u8]) + Send + Sync + 'static,
+    handle: impl Fn(&str, &[u8], Option<ClockId>) + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
     session
         .declare_subscriber(key)
         .callback(move |sample: Sample| {
             let payload = sample.payload().to_bytes();
+            let attachment = sample.attachment().map(|bytes| bytes.to_bytes());
+            let from = crate::clock_id(attachment.as_deref());
             let key = sample.key_expr().as_str();
-            contain(key, || handle(key, &payload));
+            contain(key, || handle(key, &payload, from));
         })
         .await
         .map_err(zerr)
 }
 
-/// Subscribes to `key`, forwarding each sample's key and payload into
+/// Subscribes to `key`, forwarding each sample (key, payload, clock) into
 /// `events` through `map`, for nodes that do their work in a task.
 pub async fn forward<E: Send + 'static>(
     session: &Session,
     key: String,
     events: UnboundedSender<E>,
-    map: impl Fn(&str, &[u8]) -> Option<E> + Send + Sync + 'static,
+    map: impl Fn(&str, &[u8], Option<ClockId>) -> Option<E> + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
-    on_sample(session, key, move |key, payload| {
-        if let Some(event) = map(key, payload) {
+    on_sample(session, key, move |key, payload, from| {
+        if let Some(event) = map(key, payload, from) {
             // A closed channel means the node is done: nothing to deliver.
             let _ = events.send(event);
         }

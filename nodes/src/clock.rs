@@ -20,7 +20,7 @@ use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
 use crate::bus::{forward, lockstep_publisher, on_presence, zerr};
-use crate::{vehicle_node, Malformed, RECORDER_NODE};
+use crate::{vehicle_node, ClockId, Malformed, RECORDER_NODE};
 
 /// How patient the clock is.
 #[derive(Debug, Clone)]
@@ -105,10 +105,10 @@ pub async fn run(
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<ClockReport> {
     let run = spec.run.as_str();
-    refuse_a_second_clock(session, run).await?;
+    let id: ClockId = session.zid().to_le_bytes();
     let _roster = crate::spec::serve(session, spec).await?;
     let (events, inbox) = mpsc::unbounded_channel();
-    let _listening = listen(session, run, events).await?;
+    let _listening = listen(session, run, id, events).await?;
     let _token = session
         .liveliness()
         .declare_token(topics::alive(run, "clock"))
@@ -118,6 +118,7 @@ pub async fn run(
     let mut clock = Clock {
         spec,
         options,
+        id,
         inbox,
         ticks: lockstep_publisher(session, topics::clock(run)).await?,
         control: lockstep_publisher(session, topics::control(run)).await?,
@@ -135,8 +136,9 @@ pub async fn run(
 
 /// A run has one clock: if another clock's token for `run` is live on the
 /// network, this one refuses to start (it would serve another roster, and
-/// its Hellos and errors would reach the other run's nodes).
-async fn refuse_a_second_clock(session: &Session, run: &str) -> anyhow::Result<()> {
+/// its Hellos and errors would reach the other run's nodes). Called before
+/// the run's own nodes start, so that none of them meets the other clock.
+pub async fn refuse_a_second_clock(session: &Session, run: &str) -> anyhow::Result<()> {
     let replies = session
         .liveliness()
         .get(topics::alive(run, "clock"))
@@ -161,13 +163,14 @@ async fn refuse_a_second_clock(session: &Session, run: &str) -> anyhow::Result<(
 async fn listen(
     session: &Session,
     run: &str,
+    id: ClockId,
     events: mpsc::UnboundedSender<Event>,
 ) -> anyhow::Result<[zenoh::pubsub::Subscriber<()>; 4]> {
     let states = forward(
         session,
         topics::all_vehicle_states(run),
         events.clone(),
-        |key, payload| {
+        |key, payload, _| {
             Some(match codec::decode::<VehicleState>(payload) {
                 Ok(state) => Event::State(state),
                 Err(e) => Event::Malformed {
@@ -182,7 +185,7 @@ async fn listen(
         session,
         topics::ready(run),
         events.clone(),
-        |key, payload| {
+        |key, payload, _| {
             Some(match codec::decode::<Ready>(payload) {
                 Ok(ready) => Event::Ready(ready.node),
                 Err(e) => Event::Malformed {
@@ -193,13 +196,18 @@ async fn listen(
         },
     )
     .await?;
-    // Its own Hello, Start and Stop come back here too: only an Error counts.
+    // Its own Hello, Start and Stop come back here too: only an Error
+    // counts, and only one for this clock (a node of this run's).
     let failures = forward(
         session,
         topics::control(run),
         events.clone(),
-        |_, payload| match codec::decode::<Control>(payload) {
-            Ok(Control::Error { message }) => Some(Event::Failed(message)),
+        move |key, payload, from| match codec::decode::<Control>(payload) {
+            Ok(Control::Error { message }) if from == Some(id) => Some(Event::Failed(message)),
+            Ok(Control::Error { message }) => Some(Event::Malformed {
+                key: key.to_string(),
+                what: format!("an error not for this run's clock: {message}"),
+            }),
             _ => None,
         },
     )
@@ -220,6 +228,8 @@ async fn listen(
 struct Clock<'a> {
     spec: &'a RunSpec,
     options: &'a ClockOptions,
+    /// Attached to every tick and control message ([`crate::Follow`]).
+    id: ClockId,
     inbox: mpsc::UnboundedReceiver<Event>,
     ticks: Publisher<'static>,
     control: Publisher<'static>,
@@ -443,7 +453,11 @@ impl Clock<'_> {
         publisher: &Publisher<'static>,
         message: &impl serde::Serialize,
     ) -> anyhow::Result<()> {
-        publisher.put(codec::encode(message)).await.map_err(zerr)
+        publisher
+            .put(codec::encode(message))
+            .attachment(self.id.to_vec())
+            .await
+            .map_err(zerr)
     }
 
     /// Stop and the report after the last step; Error to every node after

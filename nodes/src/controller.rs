@@ -7,7 +7,7 @@
 //! (`alive/controller/<id>`), so the clock names it if it dies mid-run.
 
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
 use platoon_messages::{codec, topics, Command, Control, Observation};
@@ -17,7 +17,7 @@ use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
 use crate::clock::CONTROLLER;
-use crate::{end_once, Ended};
+use crate::{end_once, ClockId, Ended, Follow};
 
 /// Drives vehicles `ids` of `spec`'s run until the run ends: `control` gets
 /// every observation (of any of them: its `id` says which) and returns the
@@ -74,14 +74,24 @@ pub async fn drive(
     for &id in ids {
         let answer = answer.clone();
         let key = topics::observation(run, id);
-        subscriptions.push(on_sample(session, key, move |k, p| answer(k, p)).await?);
+        subscriptions.push(on_sample(session, key, move |k, p, _| answer(k, p)).await?);
     }
     let ends = {
         let finish = finish.clone();
-        move |_: &str, payload: &[u8]| match codec::decode::<Control>(payload) {
-            Ok(Control::Stop) => finish(Ended::Stopped),
-            Ok(Control::Error { message }) => finish(Ended::Aborted(message)),
-            _ => {}
+        let follow = Mutex::new(Follow::default());
+        move |_: &str, payload: &[u8], from: Option<ClockId>| {
+            let Ok(control) = codec::decode::<Control>(payload) else {
+                return;
+            };
+            let binds = control == Control::Hello;
+            if !follow.lock().is_ok_and(|mut f| f.admits(binds, from)) {
+                return;
+            }
+            match control {
+                Control::Stop => finish(Ended::Stopped),
+                Control::Error { message } => finish(Ended::Aborted(message)),
+                _ => {}
+            }
         }
     };
     subscriptions.push(on_sample(session, topics::control(run), ends).await?);

@@ -34,7 +34,7 @@ use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample};
 use crate::vehicle::{Shared, Vehicle};
-use crate::{declare_presence, end_once, vehicle_node, Ended, Malformed};
+use crate::{declare_presence, end_once, vehicle_node, ClockId, Ended, Follow, Malformed};
 
 /// A message that reached the host.
 #[derive(Debug)]
@@ -45,8 +45,9 @@ enum Event {
         id: u32,
         command: Command,
     },
-    Tick(Tick),
-    Control(Control),
+    /// A tick, from the clock whose identity it carries.
+    Tick(Tick, Option<ClockId>),
+    Control(Control, Option<ClockId>),
     ClockLeft,
     Malformed {
         key: String,
@@ -56,7 +57,7 @@ enum Event {
 
 /// Decodes a sample of the run (`run`) by its key; a state must carry the
 /// id of the key it came on.
-fn decode_event(run: &str, key: &str, payload: &[u8]) -> Event {
+fn decode_event(run: &str, key: &str, payload: &[u8], from: Option<ClockId>) -> Event {
     let malformed = |what: String| Event::Malformed {
         key: key.to_string(),
         what,
@@ -73,11 +74,11 @@ fn decode_event(run: &str, key: &str, payload: &[u8]) -> Event {
             .unwrap_or_else(|e| malformed(e.to_string()))
     } else if key.ends_with("/clock") {
         codec::decode(payload)
-            .map(Event::Tick)
+            .map(|tick| Event::Tick(tick, from))
             .unwrap_or_else(|e| malformed(e.to_string()))
     } else {
         codec::decode(payload)
-            .map(Event::Control)
+            .map(|control| Event::Control(control, from))
             .unwrap_or_else(|e| malformed(e.to_string()))
     }
 }
@@ -93,8 +94,9 @@ struct Answer {
     /// Hosted vehicles (indices) to tell the clock are ready.
     ready: Vec<usize>,
     /// A controller broke the protocol: the run fails, and every node is
-    /// told why.
+    /// told why, as from the clock followed.
     failure: Option<String>,
+    clock: Option<ClockId>,
     /// The run ended for the host.
     ended: Option<Ended>,
 }
@@ -114,6 +116,7 @@ struct Host {
     /// "vehicle 3" or "vehicles 0-99", for logs.
     name: String,
     malformed: Malformed,
+    follow: Follow,
 }
 
 impl Host {
@@ -150,6 +153,7 @@ impl Host {
             external,
             name,
             malformed: Malformed::default(),
+            follow: Follow::default(),
         };
         // Hosted vehicles know each other's step-0 states without the bus:
         // every node computes them from the roster alike.
@@ -194,6 +198,14 @@ impl Host {
 
     fn handle(&mut self, event: Event) -> Answer {
         let mut answer = Answer::default();
+        if let Event::Tick(_, from) | Event::Control(_, from) = &event {
+            let binds = matches!(event, Event::Control(Control::Hello, _) | Event::Tick(..));
+            if !self.follow.admits(binds, *from) {
+                let what = "a message from another clock than the run's";
+                self.malformed.note(&self.name, "foreign", &what);
+                return answer;
+            }
+        }
         match event {
             Event::State(s) => {
                 if let Err(why) = self.deliver(s.id, s.step, Kinematics::from(&s)) {
@@ -201,7 +213,7 @@ impl Host {
                     answer.failure = Some(why);
                 }
             }
-            Event::Tick(t) => {
+            Event::Tick(t, _) => {
                 let mut due = 0;
                 for vehicle in &mut self.vehicles {
                     due += usize::from(vehicle.tick(t.step));
@@ -227,7 +239,7 @@ impl Host {
                     &format!("a command for vehicle {id}, not an external vehicle it hosts"),
                 ),
             },
-            Event::Control(Control::Hello) => {
+            Event::Control(Control::Hello, _) => {
                 for &i in self.external.values() {
                     if let Some(observation) = self.vehicles[i].observe_again(&self.shared) {
                         answer.observations.push((i, observation));
@@ -242,15 +254,18 @@ impl Host {
                     }
                 }
             }
-            Event::Control(Control::Start { .. }) => {}
-            Event::Control(Control::Stop) => answer.ended = Some(Ended::Stopped),
-            Event::Control(Control::Error { message }) => {
+            Event::Control(Control::Start { .. }, _) => {}
+            Event::Control(Control::Stop, _) => answer.ended = Some(Ended::Stopped),
+            Event::Control(Control::Error { message }, _) => {
                 answer.ended = Some(Ended::Aborted(message))
             }
             Event::ClockLeft => answer.ended = Some(self.clock_left()),
             Event::Malformed { key, what } => self.malformed.note(&self.name, &key, &what),
         }
         self.settle(&mut answer);
+        if answer.failure.is_some() {
+            answer.clock = self.follow.clock();
+        }
         answer
     }
 
@@ -317,7 +332,7 @@ impl Node {
     /// Runs on Zenoh's callback thread: steps the vehicles under the lock,
     /// publishes after releasing it.
     fn deliver(&self, event: Event) {
-        let hello = matches!(event, Event::Control(Control::Hello));
+        let hello = matches!(event, Event::Control(Control::Hello, _));
         // Poisoned: a step panicked (reported once, in `bus`); stay silent.
         let Ok(mut host) = self.host.lock() else {
             return;
@@ -352,9 +367,11 @@ impl Node {
         if let (Some(message), Some(control)) = (&answer.failure, &self.control) {
             tracing::error!("{message}");
             let message = message.clone();
-            control
-                .put(codec::encode(&Control::Error { message }))
-                .wait()?;
+            let mut error = control.put(codec::encode(&Control::Error { message }));
+            if let Some(clock) = answer.clock {
+                error = error.attachment(clock.to_vec());
+            }
+            error.wait()?;
         }
         for (i, state) in &answer.states {
             self.publishers[*i].put(codec::encode(state)).wait()?;
@@ -418,8 +435,8 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
     for key in topics {
         let node = node.clone();
         let run = run.clone();
-        let subscription = on_sample(&session, key, move |key, payload| {
-            node.deliver(decode_event(&run, key, payload))
+        let subscription = on_sample(&session, key, move |key, payload, from| {
+            node.deliver(decode_event(&run, key, payload, from))
         });
         subscriptions.push(subscription.await?);
     }
@@ -486,6 +503,64 @@ mod tests {
         Event::State(spec.state_message(id, step, initial[id as usize]))
     }
 
+    /// The run's clock in these tests.
+    const CLOCK: Option<ClockId> = Some([7; 16]);
+
+    #[test]
+    fn a_host_follows_the_clock_of_its_first_hello_and_ignores_any_other() {
+        let spec = spec(3);
+        let mut host = Host::new(spec, &[0, 1, 2]).unwrap();
+        let other = Some([9; 16]);
+        // A Hello without an identity is no clock's: no answer.
+        assert_eq!(
+            host.handle(Event::Control(Control::Hello, None))
+                .ready
+                .len(),
+            0
+        );
+        assert_eq!(
+            host.handle(Event::Control(Control::Hello, CLOCK))
+                .ready
+                .len(),
+            3
+        );
+        // Another clock's Hello, tick, Stop and Error change nothing.
+        assert_eq!(
+            host.handle(Event::Control(Control::Hello, other)),
+            Answer::default()
+        );
+        let tick = Tick { step: 0, t: 0.0 };
+        assert_eq!(host.handle(Event::Tick(tick, other)), Answer::default());
+        assert_eq!(host.handle(Event::Tick(tick, None)), Answer::default());
+        assert_eq!(
+            host.handle(Event::Control(Control::Stop, other)).ended,
+            None
+        );
+        let error = Control::Error {
+            message: "forged".into(),
+        };
+        assert_eq!(host.handle(Event::Control(error, None)).ended, None);
+        assert_eq!(host.malformed.total(), 6);
+        // The run's clock still steps and stops the vehicles.
+        assert_eq!(host.handle(Event::Tick(tick, CLOCK)).states.len(), 3);
+        assert_eq!(
+            host.handle(Event::Control(Control::Stop, CLOCK)).ended,
+            Some(Ended::Stopped)
+        );
+    }
+
+    #[test]
+    fn before_its_first_hello_a_host_takes_an_error_from_anyone() {
+        let mut host = Host::new(spec(3), &[0]).unwrap();
+        let error = Control::Error {
+            message: "the handshake timed out".into(),
+        };
+        assert_eq!(
+            host.handle(Event::Control(error, None)).ended,
+            Some(Ended::Aborted("the handshake timed out".into()))
+        );
+    }
+
     #[test]
     fn a_host_of_every_vehicle_steps_them_all_on_each_tick_without_the_bus() {
         let spec = spec(10);
@@ -493,7 +568,7 @@ mod tests {
         let mut host = Host::new(spec.clone(), &ids).unwrap();
         assert!(host.outside_reads().is_empty());
         // Hello: every step-0 state, every vehicle ready at once.
-        let hello = host.handle(Event::Control(Control::Hello));
+        let hello = host.handle(Event::Control(Control::Hello, CLOCK));
         let steps: Vec<(usize, u32, u64)> = hello
             .states
             .iter()
@@ -503,7 +578,7 @@ mod tests {
         assert_eq!(hello.ready, (0..10).collect::<Vec<_>>());
         // Tick 0: every vehicle's step-1 state, the same as the inline
         // engine's first step.
-        let tick = host.handle(Event::Tick(Tick { step: 0, t: 0.0 }));
+        let tick = host.handle(Event::Tick(Tick { step: 0, t: 0.0 }, CLOCK));
         let mut stepped: Vec<VehicleState> = tick.states.into_iter().map(|(_, s)| s).collect();
         stepped.sort_by_key(|s| s.id);
         let mut engine = platoon_model::engine::Engine::new(&spec.scenario, &spec.roster);
@@ -517,13 +592,13 @@ mod tests {
         assert_eq!(stepped.len(), 10);
         // Tick 1 steps again; Stop ends the run.
         assert_eq!(
-            host.handle(Event::Tick(Tick { step: 1, t: 0.1 }))
+            host.handle(Event::Tick(Tick { step: 1, t: 0.1 }, CLOCK))
                 .states
                 .len(),
             10
         );
         assert_eq!(
-            host.handle(Event::Control(Control::Stop)).ended,
+            host.handle(Event::Control(Control::Stop, CLOCK)).ended,
             Some(Ended::Stopped)
         );
     }
@@ -537,7 +612,7 @@ mod tests {
         assert!(outside.contains(&2), "vehicle 3 reads its predecessor 2");
         assert!(outside.iter().all(|id| !ids.contains(id)));
         // Ready only for vehicles whose reads are all hosted.
-        let hello = host.handle(Event::Control(Control::Hello));
+        let hello = host.handle(Event::Control(Control::Hello, CLOCK));
         assert_eq!(hello.states.len(), 3);
         let reads_outside = |i: usize| {
             spec.roster.vehicles[ids[i] as usize]
@@ -550,14 +625,17 @@ mod tests {
         for &j in &outside {
             host.handle(state(&spec, j, 0));
         }
-        assert_eq!(host.handle(Event::Control(Control::Hello)).ready, [0, 1, 2]);
+        assert_eq!(
+            host.handle(Event::Control(Control::Hello, CLOCK)).ready,
+            [0, 1, 2]
+        );
         // Tick 0 before the outside states of step 0 would be one more
         // message; here they are in, so all three step.
-        let tick = host.handle(Event::Tick(Tick { step: 0, t: 0.0 }));
+        let tick = host.handle(Event::Tick(Tick { step: 0, t: 0.0 }, CLOCK));
         assert_eq!(tick.states.len(), 3);
         // Tick 1 arrives before the outside step-1 states: only vehicles
         // that read nothing outside step; the rest step as the states come.
-        let tick = host.handle(Event::Tick(Tick { step: 1, t: 0.1 }));
+        let tick = host.handle(Event::Tick(Tick { step: 1, t: 0.1 }, CLOCK));
         assert_eq!(tick.states.len(), expected.len());
         let mut later = 0;
         for &j in &outside {
@@ -582,7 +660,7 @@ mod tests {
         // Hello: the step-0 observation, every vehicle ready but 4; again
         // on the next Hello while its command has not come.
         for _ in 0..2 {
-            let hello = host.handle(Event::Control(Control::Hello));
+            let hello = host.handle(Event::Control(Control::Hello, CLOCK));
             assert_eq!(hello.observations.len(), 1);
             let (i, observation) = hello.observations[0];
             assert_eq!((i, observation.id, observation.step), (4, 4, 0));
@@ -595,10 +673,10 @@ mod tests {
         host.handle(command(0, 0.25));
         // A repeat during the handshake is no error; now 4 is ready too.
         assert_eq!(host.handle(command(0, 0.25)).failure, None);
-        let hello = host.handle(Event::Control(Control::Hello));
+        let hello = host.handle(Event::Control(Control::Hello, CLOCK));
         assert!(hello.observations.is_empty() && hello.ready.len() == 10);
         // Tick 0: 4 steps with the command, exactly as the update would.
-        let tick = host.handle(Event::Tick(Tick { step: 0, t: 0.0 }));
+        let tick = host.handle(Event::Tick(Tick { step: 0, t: 0.0 }, CLOCK));
         let state = tick.states.iter().find(|(_, s)| s.id == 4).unwrap().1;
         let shared = &host.shared;
         let driver = Driver::new(&spec.roster.vehicles[4]);
@@ -614,7 +692,7 @@ mod tests {
         assert_eq!((observation.step, observation.v), (1, own.v));
         // Tick 1 waits for its command; a command for the wrong step, a
         // second one or a NaN ends the run naming the vehicle and step.
-        let tick = host.handle(Event::Tick(Tick { step: 1, t: 0.1 }));
+        let tick = host.handle(Event::Tick(Tick { step: 1, t: 0.1 }, CLOCK));
         assert_eq!(tick.states.len(), 9);
         let wrong = host.handle(command(3, 0.0));
         assert_eq!(
@@ -640,11 +718,11 @@ mod tests {
     fn forged_states_and_the_clock_leaving_early_are_handled() {
         let spec = spec(10);
         let wrong = codec::encode(&spec.state_message(4, 0, Kinematics::default()));
-        let event = decode_event("t", &topics::vehicle_state("t", 2), &wrong);
+        let event = decode_event("t", &topics::vehicle_state("t", 2), &wrong, None);
         assert!(matches!(event, Event::Malformed { .. }), "{event:?}");
         let mut host = Host::new(spec, &[3]).unwrap();
         host.handle(event);
-        host.handle(decode_event("t", "platoon/t/clock", &[1, 2]));
+        host.handle(decode_event("t", "platoon/t/clock", &[1, 2], CLOCK));
         assert_eq!(host.malformed.total(), 2);
         assert_eq!(
             host.handle(Event::ClockLeft).ended,

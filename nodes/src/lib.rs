@@ -59,6 +59,47 @@ pub(crate) fn end_once(slot: &tokio::sync::watch::Sender<Option<Ended>>, ended: 
     });
 }
 
+/// A clock's identity on the bus: its session's Zenoh id, which it attaches
+/// (16 bytes) to every tick and control message it publishes.
+pub type ClockId = [u8; 16];
+
+/// The identity a message's attachment carries, if it is one.
+pub(crate) fn clock_id(attachment: Option<&[u8]>) -> Option<ClockId> {
+    attachment?.try_into().ok()
+}
+
+/// The clock a node follows: the one of the first Hello or tick it heard
+/// (a recorder may join a run under way). From then on ticks and control
+/// from any other clock are foreign (a second run under the same id, a
+/// program that publishes on the run's keys) and the node ignores them.
+/// Until then a node takes a Stop or an Error from anyone: a run may fail
+/// before its nodes meet the clock.
+#[derive(Debug, Default)]
+pub(crate) struct Follow {
+    clock: Option<ClockId>,
+}
+
+impl Follow {
+    /// Whether to act on a tick or control message from `from`; one that
+    /// `binds` (a Hello or a tick) makes a node that follows no clock yet
+    /// follow its clock.
+    pub(crate) fn admits(&mut self, binds: bool, from: Option<ClockId>) -> bool {
+        match (self.clock, from) {
+            (Some(clock), from) => from == Some(clock),
+            (None, Some(from)) if binds => {
+                self.clock = Some(from);
+                true
+            }
+            (None, _) => !binds,
+        }
+    }
+
+    /// The clock followed, to attach to the errors the node reports.
+    pub(crate) fn clock(&self) -> Option<ClockId> {
+        self.clock
+    }
+}
+
 /// Node names as they appear in liveliness tokens and `Ready` messages.
 pub(crate) fn vehicle_node(id: u32) -> String {
     format!("vehicle/{id}")

@@ -14,11 +14,11 @@ use tokio::sync::mpsc;
 use zenoh::Session;
 
 use crate::bus::{forward, lockstep_publisher, zerr};
-use crate::{declare_presence, vehicle_node, Ended};
+use crate::{declare_presence, vehicle_node, ClockId, Ended, Follow};
 
 enum Event {
-    Tick(Tick),
-    Control(Control),
+    Tick(Tick, Option<ClockId>),
+    Control(Control, Option<ClockId>),
     Malformed,
 }
 
@@ -32,17 +32,18 @@ pub async fn run(
 ) -> anyhow::Result<Ended> {
     let run = spec.run.as_str();
     let (events, mut inbox) = mpsc::unbounded_channel();
-    let decode = |key: &str, payload: &[u8]| {
+    let decode = |key: &str, payload: &[u8], from: Option<ClockId>| {
         Some(if key.ends_with("/clock") {
             codec::decode(payload)
-                .map(Event::Tick)
+                .map(|tick| Event::Tick(tick, from))
                 .unwrap_or(Event::Malformed)
         } else {
             codec::decode(payload)
-                .map(Event::Control)
+                .map(|control| Event::Control(control, from))
                 .unwrap_or(Event::Malformed)
         })
     };
+    let mut follow = Follow::default();
     let _clock = forward(&session, topics::clock(run), events.clone(), decode).await?;
     let _control = forward(&session, topics::control(run), events, decode).await?;
     let mut publishers = Vec::new();
@@ -67,8 +68,15 @@ pub async fn run(
         let Some(event) = inbox.recv().await else {
             return Ok(Ended::Aborted("the session closed".into()));
         };
+        if let Event::Tick(_, from) | Event::Control(_, from) = &event {
+            let binds = matches!(event, Event::Tick(..) | Event::Control(Control::Hello, _));
+            if !follow.admits(binds, *from) {
+                tracing::warn!("playback ignored a message from another clock than the run's");
+                continue;
+            }
+        }
         match event {
-            Event::Control(Control::Hello) if step == 0 => {
+            Event::Control(Control::Hello, _) if step == 0 => {
                 for (i, message) in publish(0, &states) {
                     publishers[i].put(message).await.map_err(zerr)?;
                 }
@@ -81,7 +89,7 @@ pub async fn run(
                         .map_err(zerr)?;
                 }
             }
-            Event::Tick(tick) if tick.step == step => {
+            Event::Tick(tick, _) if tick.step == step => {
                 let Some((next, next_states)) = steps.recv().await else {
                     return Ok(Ended::Aborted(format!("the recording ends at step {step}")));
                 };
@@ -90,8 +98,8 @@ pub async fn run(
                     publishers[i].put(message).await.map_err(zerr)?;
                 }
             }
-            Event::Control(Control::Stop) => return Ok(Ended::Stopped),
-            Event::Control(Control::Error { message }) => return Ok(Ended::Aborted(message)),
+            Event::Control(Control::Stop, _) => return Ok(Ended::Stopped),
+            Event::Control(Control::Error { message }, _) => return Ok(Ended::Aborted(message)),
             Event::Malformed => tracing::warn!("playback ignored a malformed message"),
             _ => {}
         }

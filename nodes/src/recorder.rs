@@ -28,7 +28,7 @@ use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
-use crate::{Ended, Malformed, RECORDER_NODE};
+use crate::{ClockId, Ended, Follow, Malformed, RECORDER_NODE};
 
 /// What the recorder wrote.
 #[derive(Debug, Clone)]
@@ -130,6 +130,8 @@ struct Recorder {
     /// The last tick recorded.
     last_tick: Option<u64>,
     malformed: Malformed,
+    /// The run's clock ([`Follow`]).
+    follow: Follow,
     batch: Batch,
     /// Where batches go; taken when the recording is finished.
     to_writer: Option<std_mpsc::Sender<Batch>>,
@@ -164,6 +166,7 @@ impl Recorder {
             current_step: 0,
             last_tick: None,
             malformed: Malformed::default(),
+            follow: Follow::default(),
             batch: Batch::default(),
             to_writer: Some(to_writer),
             spare,
@@ -188,13 +191,17 @@ impl Recorder {
         }
     }
 
-    fn handle(&mut self, key: &str, payload: &[u8]) -> Answer {
+    fn handle(&mut self, key: &str, payload: &[u8], from: Option<ClockId>) -> Answer {
         match self.channel(key) {
             Some(Channel::Control) => match codec::decode::<Control>(payload) {
-                Ok(control) => return self.control(control, payload),
+                Ok(control) if self.follow.admits(control == Control::Hello, from) => {
+                    return self.control(control, payload)
+                }
+                Ok(_) => self.foreign(key),
                 Err(e) => self.malformed.note("the recorder", key, &e),
             },
             Some(Channel::Clock) => match codec::decode::<Tick>(payload) {
+                Ok(_) if !self.follow.admits(true, from) => self.foreign(key),
                 Ok(tick) if self.tick_due(tick.step) => {
                     self.last_tick = Some(tick.step);
                     let log_time = self.spec.log_time(tick.step);
@@ -222,6 +229,12 @@ impl Recorder {
             None => {}
         }
         Answer::default()
+    }
+
+    /// Notes a tick or control message from another clock than the run's.
+    fn foreign(&mut self, key: &str) {
+        let what = "a message from another clock than the run's";
+        self.malformed.note("the recorder", key, &what)
     }
 
     /// Hello is answered (once every step-0 state is in), not recorded; the
@@ -359,12 +372,12 @@ struct Node {
 }
 
 impl Node {
-    fn deliver(&self, key: &str, payload: &[u8]) {
+    fn deliver(&self, key: &str, payload: &[u8], from: Option<ClockId>) {
         // Poisoned: a step panicked (reported once, in `bus`); stay silent.
         let Ok(mut recorder) = self.recorder.lock() else {
             return;
         };
-        let answer = recorder.handle(key, payload);
+        let answer = recorder.handle(key, payload, from);
         drop(recorder);
         if answer.ready {
             if let Err(e) = self.ready.put(self.ready_message.clone()).wait() {
@@ -486,9 +499,11 @@ pub async fn run(
     });
     let all = {
         let node = node.clone();
-        on_sample(&session, topics::run_all(&run), move |key, payload| {
-            node.deliver(key, payload)
-        })
+        on_sample(
+            &session,
+            topics::run_all(&run),
+            move |key, payload, from| node.deliver(key, payload, from),
+        )
         .await?
     };
     let clock_watch = {
@@ -546,6 +561,9 @@ pub async fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The run's clock in these tests.
+    const CLOCK: Option<ClockId> = Some([7; 16]);
     use platoon_model::scenario::Scenario;
     use platoon_model::Kinematics;
 
@@ -583,17 +601,17 @@ mod tests {
     fn answers_hello_once_it_holds_every_step_zero_state_and_records_each_state_once() {
         let (mut r, batches) = recorder();
         let (hello_key, hello) = control(Control::Hello);
-        assert!(!r.handle(&hello_key, &hello).ready);
+        assert!(!r.handle(&hello_key, &hello, CLOCK).ready);
         let zero: Vec<_> = (0..3).map(|id| state(&r, id, 0)).collect();
         for (key, payload) in &zero {
-            assert_eq!(r.handle(key, payload), Answer::default());
+            assert_eq!(r.handle(key, payload, CLOCK), Answer::default());
         }
         // A repeated step-0 state (vehicles answer every Hello) is not recorded again.
-        r.handle(&zero[1].0, &zero[1].1);
-        assert!(r.handle(&hello_key, &hello).ready);
+        r.handle(&zero[1].0, &zero[1].1, CLOCK);
+        assert!(r.handle(&hello_key, &hello, CLOCK).ready);
         // The tick hands the gathered messages over, payloads byte for byte.
         let tick = codec::encode(&Tick { step: 0, t: 0.0 });
-        r.handle(&topics::clock("r"), &tick);
+        r.handle(&topics::clock("r"), &tick, CLOCK);
         let batch = batches.try_recv().expect("a batch at the tick");
         let written: Vec<(Channel, &[u8])> = batch
             .records
@@ -609,8 +627,8 @@ mod tests {
         assert_eq!(written, expected);
         assert_eq!(r.malformed.total(), 0);
         // Garbage and a state on the wrong vehicle's key are counted, not recorded.
-        r.handle(&topics::clock("r"), &[1, 2, 3]);
-        r.handle(&zero[0].0, &zero[1].1);
+        r.handle(&topics::clock("r"), &[1, 2, 3], CLOCK);
+        r.handle(&zero[0].0, &zero[1].1, CLOCK);
         assert_eq!(r.malformed.total(), 2);
         r.finish();
         assert!(batches.try_recv().is_err());
@@ -623,21 +641,21 @@ mod tests {
         let tick = |step| codec::encode(&Tick { step, t: 0.0 });
         for id in 0..3 {
             let (key, payload) = state(&r, id, 0);
-            r.handle(&key, &payload);
+            r.handle(&key, &payload, CLOCK);
         }
         // A forged far-future state and far-future or repeated ticks.
         let (key, payload) = state(&r, 1, u64::MAX);
-        r.handle(&key, &payload);
-        r.handle(&clock, &tick(0));
-        r.handle(&clock, &tick(0));
-        r.handle(&clock, &tick(7));
+        r.handle(&key, &payload, CLOCK);
+        r.handle(&clock, &tick(0), CLOCK);
+        r.handle(&clock, &tick(0), CLOCK);
+        r.handle(&clock, &tick(7), CLOCK);
         let (key, payload) = state(&r, 2, 2);
-        r.handle(&key, &payload);
+        r.handle(&key, &payload, CLOCK);
         assert_eq!(r.malformed.total(), 4);
         // The next step of each vehicle and the next tick are recorded.
         let (key, payload) = state(&r, 2, 1);
-        r.handle(&key, &payload);
-        r.handle(&clock, &tick(1));
+        r.handle(&key, &payload, CLOCK);
+        r.handle(&clock, &tick(1), CLOCK);
         r.finish();
         let records: usize = batches.iter().map(|b| b.records.len()).sum();
         assert_eq!(records, 3 + 1 + 1 + 1);
@@ -652,13 +670,17 @@ mod tests {
         r.handle(
             &topics::clock("r"),
             &codec::encode(&Tick { step: 1, t: 0.1 }),
+            CLOCK,
         );
         for id in 0..2 {
             let (key, payload) = state(&r, id, 2);
-            assert_eq!(r.handle(&key, &payload).ending, None);
+            assert_eq!(r.handle(&key, &payload, CLOCK).ending, None);
         }
         let (key, stop) = control(Control::Stop);
-        let stopping = r.handle(&key, &stop).ending.expect("Stop begins the end");
+        let stopping = r
+            .handle(&key, &stop, CLOCK)
+            .ending
+            .expect("Stop begins the end");
         assert_eq!(stopping.control, Some((Ended::Stopped, GRACE)));
         assert!(!stopping.all_in);
         ending.merge(stopping);
@@ -670,7 +692,7 @@ mod tests {
         );
         let (key, last) = state(&r, 2, 2);
         let all_in = r
-            .handle(&key, &last)
+            .handle(&key, &last, CLOCK)
             .ending
             .expect("the last state is news");
         ending.merge(all_in);
@@ -696,24 +718,25 @@ mod tests {
         r.handle(
             &topics::clock("r"),
             &codec::encode(&Tick { step: 1, t: 0.1 }),
+            CLOCK,
         );
         for id in 0..3 {
             let (key, payload) = state(&r, id, 2);
-            if let Some(news) = r.handle(&key, &payload).ending {
+            if let Some(news) = r.handle(&key, &payload, CLOCK).ending {
                 ending.merge(news);
             }
         }
         assert_eq!(ending.verdict(), Ended::Stopped);
         // A late Stop changes nothing; an Error would have said so.
         let (key, stop) = control(Control::Stop);
-        ending.merge(r.handle(&key, &stop).ending.unwrap());
+        ending.merge(r.handle(&key, &stop, CLOCK).ending.unwrap());
         assert_eq!(ending.verdict(), Ended::Stopped);
         let mut failed = Ending::default();
         failed.merge(r.clock_left());
         let (key, error) = control(Control::Error {
             message: "step 7: no state".into(),
         });
-        failed.merge(r.handle(&key, &error).ending.unwrap());
+        failed.merge(r.handle(&key, &error, CLOCK).ending.unwrap());
         assert_eq!(failed.verdict(), Ended::Aborted("step 7: no state".into()));
     }
 }

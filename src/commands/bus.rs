@@ -1,6 +1,6 @@
 //! The Zenoh options every networked command takes, parsed once.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use platoon_nodes::bus::BusOptions;
 
@@ -12,7 +12,8 @@ pub struct BusArgs {
     /// Connect to a Zenoh endpoint, e.g. tcp/127.0.0.1:7447 (repeatable).
     #[arg(long, value_name = "ENDPOINT")]
     pub connect: Vec<String>,
-    /// A Zenoh JSON5 configuration file (the flags above override it).
+    /// A Zenoh JSON5 configuration file (authentication, TLS, access control;
+    /// launch/secure/). The endpoints above are added to its own.
     #[arg(long, value_name = "FILE")]
     pub zenoh_config: Option<PathBuf>,
 }
@@ -20,17 +21,7 @@ pub struct BusArgs {
 impl BusArgs {
     pub fn options(&self, mode: Option<String>) -> anyhow::Result<BusOptions> {
         if let Some(path) = &self.zenoh_config {
-            if !path.is_file() {
-                return Err(crate::bad_input(format!(
-                    "cannot read Zenoh configuration {}",
-                    path.display()
-                )));
-            }
-            // Checked here so that its errors are bad input (exit 2).
-            zenoh::Config::from_file(path).map_err(|e| {
-                let why = without_location(&e);
-                crate::bad_input(format!("Zenoh configuration {}: {why}", path.display()))
-            })?;
+            check_config("--zenoh-config", path)?;
         }
         for (flag, endpoints) in [("--listen", &self.listen), ("--connect", &self.connect)] {
             for endpoint in endpoints {
@@ -48,8 +39,24 @@ impl BusArgs {
     }
 }
 
-/// An endpoint this build can use: Zenoh's syntax, and TCP (the only
-/// transport compiled in).
+/// A Zenoh configuration file Zenoh can read, checked before anything
+/// starts so that its errors are bad input (exit 2) naming `flag`.
+pub fn check_config(flag: &str, path: &Path) -> anyhow::Result<()> {
+    if !path.is_file() {
+        return Err(crate::bad_input(format!(
+            "{flag} {}: cannot read this Zenoh configuration",
+            path.display()
+        )));
+    }
+    zenoh::Config::from_file(path).map_err(|e| {
+        let why = without_location(&e);
+        crate::bad_input(format!("{flag} {}: {why}", path.display()))
+    })?;
+    Ok(())
+}
+
+/// An endpoint this build can use: Zenoh's syntax, and TCP or TLS (the
+/// transports compiled in).
 fn check_endpoint(flag: &str, text: &str) -> anyhow::Result<()> {
     let endpoint: zenoh::config::EndPoint = text.parse().map_err(|e: zenoh::Error| {
         let why = without_location(&e);
@@ -58,9 +65,10 @@ fn check_endpoint(flag: &str, text: &str) -> anyhow::Result<()> {
         ))
     })?;
     match endpoint.protocol().as_str() {
-        "tcp" => Ok(()),
+        "tcp" | "tls" => Ok(()),
         other => Err(crate::bad_input(format!(
-            "{flag} {text}: this build speaks only tcp (Zenoh's {other} transport is not built in)"
+            "{flag} {text}: this build speaks tcp and tls (Zenoh's {other} transport is not \
+             built in)"
         ))),
     }
 }

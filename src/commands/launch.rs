@@ -13,6 +13,7 @@ use platoon_nodes::clock::{self, ClockOptions};
 
 use super::bus::BusArgs;
 use crate::output;
+use platoon_nodes::bus::BusOptions;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -53,6 +54,11 @@ pub struct Args {
     startup_timeout: Option<f64>,
     #[command(flatten)]
     bus: BusArgs,
+    /// The Zenoh configuration of the worker and vehicle processes the
+    /// launcher starts (their credentials; launch/secure/worker.json5)
+    /// [default: the --zenoh-config, when it listens on nothing].
+    #[arg(long, value_name = "FILE")]
+    worker_config: Option<PathBuf>,
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
@@ -91,6 +97,39 @@ pub fn run_id(given: Option<&str>, name: &str) -> anyhow::Result<String> {
             topics::MAX_RUN_ID_LEN
         ))),
     }
+}
+
+/// The configuration the launcher's child processes get: `--worker-config`
+/// (checked like every Zenoh configuration), or the launcher's own unless
+/// it listens (a child would take the launcher's port).
+fn worker_config(args: &Args, bus: &BusOptions) -> anyhow::Result<Option<PathBuf>> {
+    if let Some(path) = &args.worker_config {
+        super::bus::check_config("--worker-config", path)?;
+        return Ok(Some(path.clone()));
+    }
+    let Some(path) = &bus.config_file else {
+        return Ok(None);
+    };
+    if args.hosting == Hosting::Tasks {
+        return Ok(None);
+    }
+    let listening = BusOptions {
+        listen: Vec::new(),
+        ..bus.clone()
+    }
+    .listen_endpoints()
+    .map_err(|e| crate::bad_input(format!("--zenoh-config {}: {e:#}", path.display())))?;
+    if !listening.is_empty() {
+        return Err(crate::bad_input(format!(
+            "--hosting {} with --zenoh-config {} (which listens on {}) needs --worker-config FILE: \
+             the Zenoh configuration of the processes the launcher starts (e.g. \
+             launch/secure/worker.json5)",
+            args.hosting,
+            path.display(),
+            listening.join(", ")
+        )));
+    }
+    Ok(Some(path.clone()))
 }
 
 /// Where a run's recording goes unless `--record` says: a folder for
@@ -142,10 +181,13 @@ pub fn main(args: Args) -> anyhow::Result<()> {
              commands from outside)"
         )));
     }
+    let bus = args.bus.options(None)?;
+    let worker_config = worker_config(&args, &bus)?;
     let options = LaunchOptions {
         hosting: args.hosting,
         record,
-        bus: args.bus.options(None)?,
+        bus,
+        worker_config,
         clock: ClockOptions {
             expect_recorder: false,
             startup_timeout,

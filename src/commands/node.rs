@@ -11,6 +11,7 @@ use platoon_nodes::{clock, host, recorder, spec, worker, Ended};
 
 use super::bus::BusArgs;
 use crate::output;
+use platoon_nodes::bus::BusOptions;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -112,16 +113,22 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             } => {
                 let (scenario, launch_file) = super::load_scenario(&file, &sets)?;
                 let spec = RunSpec::new(common.run.clone(), scenario, launch_file);
-                let bus = &common.bus;
-                if bus.listen.is_empty() && bus.connect.is_empty() && bus.zenoh_config.is_none() {
+                let bus = common.bus.options(common.mode.clone())?;
+                if bus.listen_endpoints()?.is_empty() && bus.connect_endpoints()?.is_empty() {
                     // Multicast scouting is off: nothing could reach it.
                     return Err(crate::bad_input(
                         "a clock started by hand needs --listen ENDPOINT (where the other nodes \
                          --connect), or --connect ENDPOINT (a Zenoh router's)",
                     ));
                 }
-                let mode = common.mode.clone().unwrap_or_else(|| "peer".into());
-                let session = common.bus.options(Some(mode))?.open().await?;
+                let mode = bus.named_mode()?.unwrap_or_else(|| "peer".into());
+                let session = BusOptions {
+                    mode: Some(mode),
+                    ..bus
+                }
+                .open()
+                .await?;
+                clock::refuse_a_second_clock(&session, &spec.run).await?;
                 let options = ClockOptions {
                     expect_recorder: recorder,
                     startup_timeout: super::launch::timeout("patience", common.patience)?,
@@ -184,13 +191,14 @@ async fn join(
 ) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
     // A client of what it connects to; a peer that others reach when it
     // only listens.
-    let bus = &common.bus;
-    let mode = match &common.mode {
-        Some(mode) => mode.clone(),
-        None if bus.connect.is_empty() && !bus.listen.is_empty() => "peer".into(),
+    let bus = common.bus.options(common.mode.clone())?;
+    let connect = bus.connect_endpoints()?;
+    let mode = match bus.named_mode()? {
+        Some(mode) => mode,
+        None if connect.is_empty() && !bus.listen_endpoints()?.is_empty() => "peer".into(),
         None => "client".into(),
     };
-    if mode == "client" && bus.connect.is_empty() && bus.zenoh_config.is_none() {
+    if mode == "client" && connect.is_empty() {
         return Err(crate::bad_input(
             "a node started by hand needs --connect ENDPOINT (the endpoint the clock or the \
              launcher listens on with --listen, or a Zenoh router's), or --listen ENDPOINT \
@@ -198,8 +206,8 @@ async fn join(
         ));
     }
     let patience = super::launch::timeout("patience", common.patience)?;
-    let bus = common.bus.options(Some(mode.clone()))?;
-    let session = platoon_nodes::bus::BusOptions {
+    let session = BusOptions {
+        mode: Some(mode.clone()),
         hosts_vehicles,
         connect_patience: (mode == "client").then_some(patience),
         ..bus
