@@ -160,6 +160,26 @@ impl BusOptions {
         }
     }
 
+    /// Whether the session listens or connects over TLS.
+    pub fn uses_tls(&self) -> anyhow::Result<bool> {
+        let endpoints = [self.listen_endpoints()?, self.connect_endpoints()?].concat();
+        Ok(endpoints.iter().any(|endpoint| endpoint.starts_with("tls/")))
+    }
+
+    /// Zenoh on one thread ([`ONE_THREAD_RUNTIME`]) for a session that
+    /// speaks TLS, unless the user set `ZENOH_RUNTIME`. Zenoh's TLS link
+    /// reads and writes one TLS stream from two tasks at once
+    /// (eclipse-zenoh/zenoh#2557, open in 1.10.2): on several threads a busy
+    /// link failed within seconds ("TX task failed: handshake not complete")
+    /// and the run lost its nodes; on one thread the two tasks take turns.
+    /// Call before any thread starts: Zenoh reads the variable once.
+    pub fn one_thread_for_tls(&self) -> anyhow::Result<()> {
+        if self.uses_tls()? && std::env::var_os("ZENOH_RUNTIME").is_none() {
+            std::env::set_var("ZENOH_RUNTIME", ONE_THREAD_RUNTIME);
+        }
+        Ok(())
+    }
+
     /// The endpoints the session will connect to: the file's and the options'.
     pub fn connect_endpoints(&self) -> anyhow::Result<Vec<String>> {
         let config = self.config()?;

@@ -204,6 +204,8 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             crate::bad_input(format!("--hosting workers:{k} with {n} vehicles: {e}"))
         })?;
     }
+    // The children's link is TLS when the launcher listens on TLS.
+    options.bus.one_thread_for_tls()?;
     crate::signals::install()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

@@ -76,10 +76,11 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         .map_err(recording_error)?
         .spec()
         .clone();
+    let bus = args.bus.options(None)?;
+    bus.one_thread_for_tls()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
-    let bus = args.bus.options(None)?;
     crate::signals::install()?;
     let cancel = crate::signals::stopped();
     if let Some(live) = &args.live {
