@@ -471,8 +471,8 @@ fn forged_run(
 }
 
 #[test]
-fn forged_states_and_ticks_outside_the_lockstep_change_nothing() {
-    use platoon_messages::{codec, topics, Tick, VehicleState};
+fn forged_states_ticks_and_control_change_nothing() {
+    use platoon_messages::{codec, topics, Control, Tick, VehicleState};
     let forge = |run: &str| {
         let state = |id, step| VehicleState {
             id,
@@ -497,6 +497,16 @@ fn forged_states_and_ticks_outside_the_lockstep_change_nothing() {
             (topics::vehicle_state(run, 4), codec::encode(&state(4, 400))),
             (topics::clock(run), codec::encode(&tick(7))),
             (topics::clock(run), codec::encode(&tick(1 << 40))),
+            // Not from the run's clock (no identity attached): ignored,
+            // though the tick is for the step under way.
+            (topics::clock(run), codec::encode(&tick(50))),
+            (topics::control(run), codec::encode(&Control::Stop)),
+            (
+                topics::control(run),
+                codec::encode(&Control::Error {
+                    message: "forged".into(),
+                }),
+            ),
         ]
     };
     let dir = tempfile::tempdir().unwrap();
@@ -512,6 +522,7 @@ fn forged_states_and_ticks_outside_the_lockstep_change_nothing() {
         let text = stderr(&output);
         assert!(output.status.success(), "{hosting}: {text}");
         assert!(text.contains("outside the lockstep's window"), "{text}");
+        assert!(text.contains("from another clock than the run's"), "{text}");
         assert_eq!(json(&output), expected, "{hosting}");
         assert!(
             state_payloads(&recording) == state_payloads(&inline),

@@ -163,7 +163,9 @@ impl BusOptions {
     /// Whether the session listens or connects over TLS.
     pub fn uses_tls(&self) -> anyhow::Result<bool> {
         let endpoints = [self.listen_endpoints()?, self.connect_endpoints()?].concat();
-        Ok(endpoints.iter().any(|endpoint| endpoint.starts_with("tls/")))
+        Ok(endpoints
+            .iter()
+            .any(|endpoint| endpoint.starts_with("tls/")))
     }
 
     /// Zenoh on one thread ([`ONE_THREAD_RUNTIME`]) for a session that

@@ -96,7 +96,10 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         | Node::Recorder { common, .. } => common,
     };
     super::launch::run_id(Some(&common.run), "")?;
-    common.bus.options(common.mode.clone())?.one_thread_for_tls()?;
+    common
+        .bus
+        .options(common.mode.clone())?
+        .one_thread_for_tls()?;
     crate::signals::install()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()

@@ -17,6 +17,7 @@ import threading
 import zenoh
 
 import platoon_client
+from platoon_client import Follow
 from platoon_client.messages import STATE, decode_control, decode_state
 
 A_MIN, A_MAX, V_MAX, LENGTH = -5.0, 1.0, 33.3, 5.0
@@ -59,6 +60,8 @@ class IdmVehicle:
         self.ready = session.declare_publisher(key("ready"), congestion_control=block)
         name = f"vehicle/{vehicle}".encode()
         self.ready_message = struct.pack("<Q", len(name)) + name
+        # Ticks and control only from the run's clock.
+        self.follow = Follow()
         self.subscribers = [
             session.declare_subscriber(key("vehicle", self.predecessor, "state"), self.on_state),
             session.declare_subscriber(key("clock"), self.on_tick),
@@ -78,6 +81,8 @@ class IdmVehicle:
             self.try_step()
 
     def on_tick(self, sample):
+        if not self.follow.admits(True, sample):
+            return
         step, _ = struct.unpack("<Qd", sample.payload.to_bytes())
         with self.lock:
             self.tick = step
@@ -85,7 +90,7 @@ class IdmVehicle:
 
     def on_control(self, sample):
         kind, _ = decode_control(sample.payload.to_bytes())
-        if kind != "hello":
+        if not self.follow.admits(kind == "hello", sample) or kind != "hello":
             return
         with self.lock:
             if self.step == 0:

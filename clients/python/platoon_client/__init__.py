@@ -38,29 +38,61 @@ class RunFailed(RuntimeError):
     """The run ended with an error (the clock's or a host's message)."""
 
 
-def _config(endpoint: str) -> "zenoh.Config":
-    config = zenoh.Config()
+def _config(endpoint: Optional[str], config_file: Optional[str]) -> "zenoh.Config":
+    if config_file is None:
+        config = zenoh.Config()
+        config.insert_json5("scouting/multicast/enabled", "false")
+    else:
+        # A secured run's role (launch/secure/observer.json5): its TLS
+        # certificates, user and password, and perhaps its endpoint.
+        config = zenoh.Config.from_file(config_file)
     config.insert_json5("mode", '"client"')
-    config.insert_json5("connect/endpoints", json.dumps([endpoint]))
-    config.insert_json5("scouting/multicast/enabled", "false")
+    if endpoint is not None:
+        config.insert_json5("connect/endpoints", json.dumps([endpoint]))
     return config
 
 
-def open_session(endpoint: str, patience: float = 30.0) -> "zenoh.Session":
-    """A client session to ``endpoint``, retried while the run starts up."""
+def open_session(
+    endpoint: Optional[str], patience: float = 30.0, config_file: Optional[str] = None
+) -> "zenoh.Session":
+    """A client session to ``endpoint`` (or the one ``config_file`` names),
+    retried while the run starts up."""
     deadline = time.monotonic() + patience
     while True:
         try:
-            return zenoh.open(_config(endpoint))
+            return zenoh.open(_config(endpoint, config_file))
         except zenoh.ZError as error:
             if time.monotonic() > deadline:
                 raise ConnectionError(f"cannot connect to {endpoint}: {error}") from error
             time.sleep(0.05)
 
 
-def connect(run: str, endpoint: str, patience: float = 30.0) -> "Run":
-    """Joins run ``run`` through the launcher's ``--listen`` endpoint."""
-    return Run(run, open_session(endpoint, patience), patience)
+def connect(
+    run: str, endpoint: Optional[str] = None, patience: float = 30.0, config_file: Optional[str] = None
+) -> "Run":
+    """Joins run ``run`` through the launcher's ``--listen`` endpoint, with
+    the Zenoh configuration ``config_file`` if given (a secured run)."""
+    return Run(run, open_session(endpoint, patience, config_file), patience)
+
+
+class Follow:
+    """The run's clock: every tick and control message it publishes carries
+    its Zenoh id as an attachment (docs/protocol.md). Follow the clock of
+    the first Hello or tick heard and ignore any other; before that, take a
+    Stop or an Error from anyone."""
+
+    def __init__(self):
+        self.clock: Optional[bytes] = None
+
+    def admits(self, binds: bool, sample) -> bool:
+        attachment = sample.attachment
+        sender = attachment.to_bytes() if attachment is not None else None
+        if self.clock is not None:
+            return sender == self.clock
+        if binds and sender is not None and len(sender) == 16:
+            self.clock = sender
+            return True
+        return not binds
 
 
 class Run:
@@ -75,6 +107,7 @@ class Run:
         self._tokens = []
         self._ended = threading.Event()
         self._end: Optional[Tuple[str, Optional[str]]] = None
+        self._follow = Follow()
         self._control = session.declare_subscriber(self._key("control"), self._on_control)
 
     def _key(self, *parts) -> str:
@@ -93,6 +126,8 @@ class Run:
         try:
             kind, value = decode_control(sample.payload.to_bytes())
         except ValueError:
+            return
+        if not self._follow.admits(kind == "hello", sample):
             return
         if kind in ("stop", "error") and self._end is None:
             self._end = (kind, value)
