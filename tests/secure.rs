@@ -15,6 +15,9 @@ use common::{json, platoon, stderr, with_sets};
 use platoon_messages::{codec, topics, Control, Tick, VehicleState};
 use zenoh::Wait;
 
+/// A change to a session's configuration.
+type Edit = fn(&mut zenoh::Config);
+
 const SETS: [&str; 2] = ["duration=30", "warmup=5"];
 
 /// The example's configurations with certificates made for this test, in
@@ -222,7 +225,7 @@ fn without_credentials_no_session_joins_and_a_reader_cannot_publish() {
                 Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
             }
         };
-        let tries: [(&str, fn(&mut zenoh::Config)); 4] = [
+        let tries: [(&str, Edit); 4] = [
             ("no client certificate (mutual TLS)", |c| {
                 c.insert_json5("transport/link/tls/enable_mtls", "false")
                     .unwrap();
