@@ -35,13 +35,7 @@ fn spawn_launch(sets: &[&str], extra: &[&str], endpoint: &str, run: &str, record
         "--record",
         path_str(record),
     ]);
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(&args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the launcher starts")
+    common::spawn_platoon(&args)
 }
 
 /// A client session of the launcher's router on `endpoint`.

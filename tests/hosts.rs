@@ -145,28 +145,12 @@ fn path_str(path: &Path) -> &str {
 /// The secure example's configurations with certificates that name the
 /// hub's addresses, in `dir` (as tests/secure.rs makes them).
 fn secure_configs(dir: &Path, hosts: &Hosts) -> (PathBuf, PathBuf, PathBuf) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let certs = dir.join("certs");
-    let made = Command::new("sh")
-        .arg("launch/secure/make-certificates.sh")
-        .arg(&certs)
-        .args([hosts.hub_address(1), hosts.hub_address(2)])
-        .current_dir(root)
-        .output()
-        .unwrap();
-    assert!(made.status.success(), "{}", stderr(&made));
-    let passwords = root.join("launch/secure/passwords.txt");
-    let config = |role: &str| {
-        let text = std::fs::read_to_string(root.join(format!("launch/secure/{role}.json5")))
-            .unwrap()
-            .replace("launch/secure/certs/", &format!("{}/", certs.display()))
-            .replace("launch/secure/passwords.txt", path_str(&passwords))
-            // Each host gets its endpoints from the command line.
-            .replace("[\"tls/127.0.0.1:7447\"]", "[]");
-        let path = dir.join(format!("{role}.json5"));
-        std::fs::write(&path, text).unwrap();
-        path
-    };
+    let addresses = [hosts.hub_address(1), hosts.hub_address(2)];
+    // Each host gets its endpoints from the command line.
+    common::secure_example(dir, &addresses, |text| {
+        text.replace("[\"tls/127.0.0.1:7447\"]", "[]")
+    });
+    let config = |role: &str| dir.join(format!("{role}.json5"));
     (config("launcher"), config("worker"), config("observer"))
 }
 

@@ -5,7 +5,6 @@
 mod common;
 
 use std::collections::BTreeSet;
-use std::process::{Command, Stdio};
 use std::sync::{Arc, Mutex};
 use std::time::Duration;
 
@@ -24,13 +23,7 @@ fn launch(sets: &[&str], endpoint: &str, run: &str) -> std::process::Child {
         run,
         "--no-record",
     ];
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(with_sets("launch", sets, &extra))
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap()
+    common::spawn_platoon(&with_sets("launch", sets, &extra))
 }
 
 /// Joins `run` on `endpoint` as observer `name`: `seen` hears every state,

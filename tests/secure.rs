@@ -7,8 +7,8 @@
 
 mod common;
 
-use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Output, Stdio};
+use std::path::PathBuf;
+use std::process::{Child, Output};
 use std::time::Duration;
 
 use common::{json, platoon, stderr, with_sets};
@@ -30,34 +30,14 @@ struct Secure {
 impl Secure {
     fn new() -> Secure {
         let dir = tempfile::tempdir().unwrap();
-        let certs = dir.path().join("certs");
-        let made = Command::new("sh")
-            .arg("launch/secure/make-certificates.sh")
-            .arg(&certs)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .expect("sh runs");
-        assert!(made.status.success(), "{}", stderr(&made));
         let port = common::free_endpoint()
             .rsplit(':')
             .next()
             .unwrap()
             .to_string();
-        let passwords = Path::new(env!("CARGO_MANIFEST_DIR")).join("launch/secure/passwords.txt");
-        for role in ["launcher", "worker", "observer"] {
-            let example = Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("launch/secure")
-                .join(format!("{role}.json5"));
-            let text = std::fs::read_to_string(example)
-                .unwrap()
-                .replace("launch/secure/certs/", &format!("{}/", certs.display()))
-                .replace(
-                    "launch/secure/passwords.txt",
-                    &passwords.display().to_string(),
-                )
-                .replace("127.0.0.1:7447", &format!("127.0.0.1:{port}"));
-            std::fs::write(dir.path().join(format!("{role}.json5")), text).unwrap();
-        }
+        common::secure_example(dir.path(), &[], |text| {
+            text.replace("127.0.0.1:7447", &format!("127.0.0.1:{port}"))
+        });
         Secure {
             dir,
             endpoint: format!("tls/127.0.0.1:{port}"),
@@ -96,13 +76,7 @@ fn spawn_secured(secure: &Secure, run: &str, extra: &[&str]) -> Child {
     let mut args = with_sets("launch", &SETS, &["--run", run, "--no-record"]);
     args.extend(["--zenoh-config", &launcher, "--worker-config", &worker]);
     args.extend_from_slice(extra);
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(&args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the launcher starts")
+    common::spawn_platoon(&args)
 }
 
 fn wait(child: Child) -> Output {
@@ -280,13 +254,7 @@ fn in_an_unsecured_run_a_forger_with_the_clocks_identity_can_still_end_it() {
     let run = "unsecured-forger";
     let mut args = with_sets("launch", &SETS, &["--run", run, "--no-record"]);
     args.extend(["--listen", &endpoint, "--observers", "1"]);
-    let launch = Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(&args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let launch = common::spawn_platoon(&args);
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (output, _) = runtime.block_on(async {
         let bus = platoon_nodes::bus::BusOptions {

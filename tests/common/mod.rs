@@ -3,10 +3,50 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output, Stdio};
 
 use platoon_messages::topics;
 use platoon_recordings::{Kind, RecordingReader};
+
+/// Starts the real `platoon` binary from the repository root, its output
+/// piped.
+pub fn spawn_platoon(args: &[&str]) -> Child {
+    Command::new(env!("CARGO_BIN_EXE_platoon"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("the binary starts")
+}
+
+/// The secure example (launch/secure/) for a test, in `dir`: certificates
+/// made there (naming `addresses` besides 127.0.0.1), and each role's
+/// configuration `<role>.json5` pointing at them, edited by `edit`.
+pub fn secure_example(dir: &Path, addresses: &[String], edit: impl Fn(String) -> String) {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let certs = dir.join("certs");
+    let made = Command::new("sh")
+        .arg("launch/secure/make-certificates.sh")
+        .arg(&certs)
+        .args(addresses)
+        .current_dir(root)
+        .output()
+        .expect("sh runs");
+    assert!(made.status.success(), "{}", stderr(&made));
+    let passwords = root.join("launch/secure/passwords.txt");
+    for role in ["launcher", "worker", "observer"] {
+        let example = root.join(format!("launch/secure/{role}.json5"));
+        let text = std::fs::read_to_string(example)
+            .unwrap()
+            .replace("launch/secure/certs/", &format!("{}/", certs.display()))
+            .replace(
+                "launch/secure/passwords.txt",
+                &passwords.display().to_string(),
+            );
+        std::fs::write(dir.join(format!("{role}.json5")), edit(text)).unwrap();
+    }
+}
 
 /// Runs the real `platoon` binary from the repository root.
 pub fn platoon(args: &[&str]) -> Output {
