@@ -5,7 +5,7 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Child, Command, Output, Stdio};
+use std::process::{Child, Command, Output};
 use std::time::{Duration, Instant};
 
 use common::{free_endpoint, platoon, stderr};
@@ -14,16 +14,6 @@ const SIGNALS: [(&str, i32); 3] = [("INT", 2), ("TERM", 15), ("HUP", 1)];
 
 fn path_str(path: &Path) -> &str {
     path.to_str().expect("a UTF-8 path")
-}
-
-fn spawn(args: &[&str]) -> Child {
-    Command::new(env!("CARGO_BIN_EXE_platoon"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("the binary starts")
 }
 
 fn signal(child: &Child, name: &str) {
@@ -51,7 +41,7 @@ fn long_launch(hosting: &str, run: &str, recording: &[&str]) -> Child {
     ];
     args.extend_from_slice(recording);
     args.extend(["--set", "duration=360000", "--set", vehicles]);
-    spawn(&args)
+    common::spawn_platoon(&args)
 }
 
 /// Waits for the child, at most `limit`.
@@ -148,7 +138,7 @@ fn a_recorder_started_by_hand_closes_its_file_on_sigterm() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = free_endpoint();
     let recording = dir.path().join("by-hand.mcap");
-    let launch = spawn(&[
+    let launch = common::spawn_platoon(&[
         "launch",
         "launch/ring.toml",
         "--run",
@@ -159,7 +149,7 @@ fn a_recorder_started_by_hand_closes_its_file_on_sigterm() {
         "--set",
         "duration=360000",
     ]);
-    let recorder = spawn(&[
+    let recorder = common::spawn_platoon(&[
         "node",
         "recorder",
         "--run",
@@ -183,7 +173,7 @@ fn a_recorder_started_by_hand_closes_its_file_on_sigterm() {
 fn an_inline_run_and_a_sweep_stop_cleanly_and_a_sweep_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let recording = dir.path().join("inline.mcap");
-    let child = spawn(&[
+    let child = common::spawn_platoon(&[
         "run",
         "launch/ring.toml",
         "--record",
@@ -220,7 +210,7 @@ fn an_inline_run_and_a_sweep_stop_cleanly_and_a_sweep_resumes() {
         args.iter().map(|s| s.to_string()).collect::<Vec<_>>()
     };
     let args = sweep(&["--jobs", "1"]);
-    let child = spawn(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let child = common::spawn_platoon(&args.iter().map(String::as_str).collect::<Vec<_>>());
     std::thread::sleep(Duration::from_millis(1000));
     signal(&child, "TERM");
     let output = wait(child, Duration::from_secs(30));
