@@ -189,13 +189,20 @@ fn without_credentials_no_session_joins_and_a_reader_cannot_publish() {
     let secure = Secure::new();
     let run = "secure-rules";
     // The run waits for its observer: every try below meets a live run.
-    let launch = spawn_secured(&secure, run, &["--observers", "1"]);
+    // With workers the launcher listens on the configuration's endpoint
+    // (where the observer connects) and on its own for the workers.
+    let extra = ["--observers", "1", "--hosting", "workers:2"];
+    let launch = spawn_secured(&secure, run, &extra);
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (output, seen) = runtime.block_on(async {
         // Before the launcher listens, every try fails anyway: wait for it.
+        let deadline = std::time::Instant::now() + Duration::from_secs(30);
         let observer = loop {
             match secure.session("observer", |_| {}).await {
                 Ok(session) => break session,
+                Err(e) if std::time::Instant::now() > deadline => {
+                    panic!("no session on the configuration's endpoint: {e}")
+                }
                 Err(_) => tokio::time::sleep(Duration::from_millis(100)).await,
             }
         };
