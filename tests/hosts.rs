@@ -157,13 +157,13 @@ fn secure_configs(dir: &Path, hosts: &Hosts) -> (PathBuf, PathBuf, PathBuf) {
 /// One run over the three hosts: the hub hosts no vehicle (all 55 are
 /// outside it, on two workers), records, and waits for the observer.
 /// `protocol` is tcp or tls. The hub's, the workers' and the observer's
-/// outputs.
+/// outputs. `hub_extra` and `worker_extra` are more arguments for them.
 fn across_hosts(
     hosts: &Hosts,
     dir: &Path,
     protocol: &str,
     sets: &[&str],
-    extra: &[&str],
+    (hub_extra, worker_extra): (&[&str], &[&str]),
 ) -> (Child, Vec<Child>, Child) {
     let run = format!("hosts-{protocol}");
     let recording = dir.join(format!("{protocol}.mcap"));
@@ -176,7 +176,7 @@ fn across_hosts(
     let hub_config;
     hub_args.extend(["--run", &run, "--record", &recording_arg]);
     hub_args.extend(["--listen", &to_workers, "--listen", &to_observer]);
-    hub_args.extend_from_slice(extra);
+    hub_args.extend_from_slice(hub_extra);
     if let Some((launcher, _, _)) = &secure {
         hub_config = path_str(launcher).to_string();
         hub_args.extend(["--zenoh-config", &hub_config]);
@@ -186,6 +186,7 @@ fn across_hosts(
     for vehicles in ["0-27", "28-54"] {
         let mut args = vec!["node", "worker", "--run", &run, "--vehicles", vehicles];
         args.extend(["--connect", &to_workers]);
+        args.extend_from_slice(worker_extra);
         let worker_config;
         if let Some((_, worker, _)) = &secure {
             worker_config = path_str(worker).to_string();
@@ -218,7 +219,8 @@ fn a_run_across_three_hosts_equals_inline_mode_over_tcp_and_tls() {
         &["--record", path_str(&inline)],
     )));
     for protocol in ["tcp", "tls"] {
-        let (hub, workers, observer) = across_hosts(&hosts, dir.path(), protocol, &sets, &[]);
+        let (hub, workers, observer) =
+            across_hosts(&hosts, dir.path(), protocol, &sets, (&[], &[]));
         let hub = wait(hub);
         assert!(hub.status.success(), "{protocol}: {}", stderr(&hub));
         assert_eq!(json(&hub), expected, "{protocol}");
@@ -252,8 +254,8 @@ fn a_cut_link_between_hosts_ends_the_run_with_a_named_error_and_a_readable_recor
     let dir = tempfile::tempdir().unwrap();
     // Long enough to be under way when the link goes down.
     let sets = ["duration=36000", "warmup=5"];
-    let (hub, workers, observer) =
-        across_hosts(&hosts, dir.path(), "tcp", &sets, &["--step-timeout", "2"]);
+    let extra: (&[&str], &[&str]) = (&["--step-timeout", "2"], &["--patience", "5"]);
+    let (hub, workers, observer) = across_hosts(&hosts, dir.path(), "tcp", &sets, extra);
     let recording = dir.path().join("tcp.mcap");
     // Under way: the recorder has written its first chunks.
     let started = Instant::now();
@@ -285,6 +287,22 @@ fn a_cut_link_between_hosts_ends_the_run_with_a_named_error_and_a_readable_recor
     // The observer, on a link that still works, heard the Error.
     let observer = wait(observer);
     assert_eq!(json(&observer)["end"], "error", "{}", stderr(&observer));
-    // The workers, cut off, hear nothing: the namespaces' end stops them.
-    drop(workers);
+    // The workers, cut off, hear nothing (Zenoh would wait minutes for TCP
+    // to give up): each leaves after its --patience of silence.
+    for mut worker in workers {
+        while worker.try_wait().unwrap().is_none() {
+            assert!(
+                cut.elapsed() < Duration::from_secs(30),
+                "a worker is still running"
+            );
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let worker = wait(worker);
+        assert_eq!(worker.status.code(), Some(1));
+        assert!(
+            stderr(&worker).contains("nothing from the clock for"),
+            "{}",
+            stderr(&worker)
+        );
+    }
 }

@@ -172,7 +172,7 @@ fn host_vehicles(
         .collect();
     match (options.hosting, endpoint) {
         (Hosting::Tasks, _) => {
-            let vehicles = host::run(session.clone(), spec.clone(), hosted);
+            let vehicles = host::run(session.clone(), spec.clone(), hosted, None);
             nodes.tasks.push(tokio::spawn(vehicles));
         }
         (Hosting::Workers(k), Some(endpoint)) => {
@@ -316,6 +316,12 @@ fn spawn_node(
         .arg("node")
         .args(args)
         .args(["--run", run, "--mode", "client", "--connect", endpoint]);
+    // As patient as the clock: for the spec, and for the clock's silence.
+    let patience = options
+        .clock
+        .startup_timeout
+        .max(options.clock.step_timeout);
+    command.args(["--patience", &patience.as_secs_f64().to_string()]);
     if let Some(config) = &options.worker_config {
         command.arg("--zenoh-config").arg(config);
     }

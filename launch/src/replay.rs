@@ -242,7 +242,7 @@ pub async fn replay_live(
         });
         let playback = playback::run(session.clone(), spec.clone(), played, steps_out);
         nodes.tasks.push(tokio::spawn(playback));
-        let vehicles = host::run(session.clone(), spec.clone(), live.clone());
+        let vehicles = host::run(session.clone(), spec.clone(), live.clone(), None);
         nodes.tasks.push(tokio::spawn(vehicles));
         Ok(nodes)
     };

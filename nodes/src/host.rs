@@ -20,8 +20,10 @@
 //! callbacks on the spot, and another host's callback may publish back.
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc as std_mpsc;
 use std::sync::{Arc, Mutex, Weak};
+use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
@@ -326,12 +328,54 @@ struct Node {
     ended: watch::Sender<Option<Ended>>,
     /// Answers to Hello, for the thread that publishes them.
     hello_answers: std_mpsc::Sender<Answer>,
+    /// When the clock was last heard.
+    heard: Heard,
+}
+
+/// When a host last heard its clock (a tick or a control message), for the
+/// host's silence limit.
+#[derive(Clone)]
+struct Heard {
+    since: Instant,
+    /// Milliseconds after `since`, plus one; 0 until the first time.
+    last: Arc<AtomicU64>,
+}
+
+impl Default for Heard {
+    fn default() -> Heard {
+        Heard {
+            since: Instant::now(),
+            last: Arc::new(AtomicU64::new(0)),
+        }
+    }
+}
+
+impl Heard {
+    fn now(&self) {
+        let millis = self.since.elapsed().as_millis() as u64 + 1;
+        self.last.store(millis, Ordering::Relaxed);
+    }
+
+    /// How long since the clock was last heard, once it has been.
+    fn silence(&self) -> Option<Duration> {
+        match self.last.load(Ordering::Relaxed) {
+            0 => None,
+            last => Some(
+                self.since
+                    .elapsed()
+                    .saturating_sub(Duration::from_millis(last - 1)),
+            ),
+        }
+    }
 }
 
 impl Node {
     /// Runs on Zenoh's callback thread: steps the vehicles under the lock,
     /// publishes after releasing it.
     fn deliver(&self, event: Event) {
+        if matches!(event, Event::Tick(..) | Event::Control(..)) {
+            self.heard.now();
+        }
         let hello = matches!(event, Event::Control(Control::Hello, _));
         // Poisoned: a step panicked (reported once, in `bus`); stay silent.
         let Ok(mut host) = self.host.lock() else {
@@ -385,8 +429,16 @@ impl Node {
 
 /// Runs vehicles `ids` of `spec` on `session` until the run stops: the
 /// first end (Stop, Error, the clock leaving, a failed publication) is
-/// every hosted vehicle's.
-pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow::Result<Ended> {
+/// every hosted vehicle's. With `silence`, a host that has heard its clock
+/// and then hears nothing from it for that long leaves the run: its link to
+/// the clock is gone though Zenoh may not say so (a link cut mid-run: Zenoh
+/// then waits for TCP to give up, minutes later).
+pub async fn run(
+    session: Session,
+    spec: Arc<RunSpec>,
+    ids: Vec<u32>,
+    silence: Option<Duration>,
+) -> anyhow::Result<Ended> {
     let run = spec.run.clone();
     let host = Host::new(spec, &ids)?;
     let outside = host.outside_reads();
@@ -424,6 +476,7 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
             .collect(),
         ended,
         hello_answers,
+        heard: Heard::default(),
     });
     answer_hellos(Arc::downgrade(&node), answers)?;
     let topics = outside
@@ -447,13 +500,29 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
         })
         .await?
     };
+    let heard = node.heard.clone();
     // Only the callbacks hold the node now: when the session closes and drops
     // them, the end channel closes too.
     drop(node);
     let _presence = declare_presence(&session, &run, &ids).await?;
-    let ended = match end.wait_for(Option::is_some).await {
-        Ok(ended) => ended.clone().expect("waited for an end"),
-        Err(_) => Ended::Aborted("the session closed".into()),
+    let ended = loop {
+        let every = Duration::from_millis(250);
+        tokio::select! {
+            ended = end.wait_for(Option::is_some) => break match ended {
+                Ok(ended) => ended.clone().expect("waited for an end"),
+                Err(_) => Ended::Aborted("the session closed".into()),
+            },
+            _ = tokio::time::sleep(every), if silence.is_some() => {
+                let limit = silence.expect("checked");
+                if let Some(quiet) = heard.silence().filter(|&quiet| quiet > limit) {
+                    break Ended::Aborted(format!(
+                        "nothing from the clock for {:.1} s (--patience {:.1} s): the link to it is gone",
+                        quiet.as_secs_f64(),
+                        limit.as_secs_f64()
+                    ));
+                }
+            }
+        }
     };
     drop(subscriptions);
     drop(clock_watch);
@@ -505,6 +574,18 @@ mod tests {
 
     /// The run's clock in these tests.
     const CLOCK: Option<ClockId> = Some([7; 16]);
+
+    #[test]
+    fn silence_counts_from_the_clocks_last_word_and_only_once_it_spoke() {
+        let heard = Heard::default();
+        std::thread::sleep(Duration::from_millis(20));
+        assert_eq!(heard.silence(), None);
+        heard.now();
+        let quiet = heard.silence().unwrap();
+        assert!(quiet < Duration::from_millis(20), "{quiet:?}");
+        std::thread::sleep(Duration::from_millis(30));
+        assert!(heard.silence().unwrap() >= Duration::from_millis(29));
+    }
 
     #[test]
     fn a_host_follows_the_clock_of_its_first_hello_and_ignores_any_other() {

@@ -2,14 +2,21 @@
 //! ([`crate::host`]), so a run can span processes and machines.
 
 use std::sync::Arc;
+use std::time::Duration;
 
 use platoon_model::run::RunSpec;
 use zenoh::Session;
 
 use crate::Ended;
 
-/// Runs vehicles `ids` of `spec` until the run stops, on one host.
-pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow::Result<Ended> {
+/// Runs vehicles `ids` of `spec` until the run stops, on one host (which
+/// leaves after `silence` without a word from the clock, [`crate::host::run`]).
+pub async fn run(
+    session: Session,
+    spec: Arc<RunSpec>,
+    ids: Vec<u32>,
+    silence: Option<Duration>,
+) -> anyhow::Result<Ended> {
     let n = spec.roster.ring.vehicles;
     if let Some(bad) = ids.iter().find(|&&id| id >= n) {
         anyhow::bail!(
@@ -17,7 +24,7 @@ pub async fn run(session: Session, spec: Arc<RunSpec>, ids: Vec<u32>) -> anyhow:
             spec.run
         );
     }
-    crate::host::run(session, spec, ids).await
+    crate::host::run(session, spec, ids, silence).await
 }
 
 /// The vehicles of worker `index` of `workers`: a contiguous share, so most

@@ -30,7 +30,9 @@ struct Common {
     /// only `--listen`: peers do not pass on what other peers publish.
     #[arg(long, value_parser = ["peer", "client", "router"])]
     mode: Option<String>,
-    /// Seconds to wait for the clock to serve the run.
+    /// Seconds to wait for the clock to serve the run; for vehicles and
+    /// workers also the longest silence of the clock once the run has begun
+    /// (keep it above the clock's --step-timeout).
     #[arg(long, default_value_t = 60.0)]
     patience: f64,
     #[command(flatten)]
@@ -159,7 +161,9 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             }
             Node::Vehicle { id, common } => {
                 let (session, spec) = join(&common, true).await?;
-                let ended = until_stopped(&session, host::run(session.clone(), spec, vec![id]));
+                let silence = Some(super::launch::timeout("patience", common.patience)?);
+                let vehicle = host::run(session.clone(), spec, vec![id], silence);
+                let ended = until_stopped(&session, vehicle);
                 finish(ended.await?)
             }
             Node::Worker { vehicles, common } => {
@@ -170,7 +174,9 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                     ))
                 })?;
                 let (session, spec) = join(&common, true).await?;
-                let ended = until_stopped(&session, worker::run(session.clone(), spec, ids));
+                let silence = Some(super::launch::timeout("patience", common.patience)?);
+                let worker = worker::run(session.clone(), spec, ids, silence);
+                let ended = until_stopped(&session, worker);
                 finish(ended.await?)
             }
             Node::Recorder { out, common } => {
