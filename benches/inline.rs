@@ -64,6 +64,21 @@ fn main() {
         seconds,
         seconds / baseline
     );
+    // Driver noise on the 40 humans: two hash draws, a logarithm, a square
+    // root and a cosine per human and step.
+    let mut noisy = scenario.clone();
+    for set in ["strategy=VTG1-CS", "penetration=0.6", "noise=0.3"] {
+        noisy.assign(set).unwrap();
+    }
+    let seconds = best_of(5, || {
+        black_box(engine::run(&noisy));
+    });
+    println!(
+        "VTG1-CS, driver noise 0.3 m/s²  {:>7.1} M vehicle-steps/s  ({:.3} s per run, {:.2} x baseline time)",
+        vehicle_steps / seconds / 1e6,
+        seconds,
+        seconds / baseline
+    );
     for name in STRATEGIES {
         let mut s = scenario.clone();
         s.set("strategy", name).unwrap();

@@ -120,7 +120,7 @@ fn cs_platoon_across_the_seam_with_delay_and_loss_is_bit_identical() {
 }
 
 #[test]
-fn other_topology_with_lag_and_perturbation_is_bit_identical() {
+fn other_topology_with_lag_perturbation_and_driver_noise_is_bit_identical() {
     let sets = [
         SHORT[0],
         SHORT[1],
@@ -128,6 +128,7 @@ fn other_topology_with_lag_and_perturbation_is_bit_identical() {
         "vehicles=8",
         "topology.kind=bdl",
         "lag=0.3",
+        "noise=0.3",
         "perturbation.vehicle=2",
         "perturbation.at=1",
         "perturbation.duration=2",

@@ -69,11 +69,12 @@ impl Secure {
     }
 }
 
-/// `platoon launch launch/ring.toml` on the secured bus.
+/// `platoon launch launch/ring.toml` on the secured bus (`extra` says
+/// `--record` or `--no-record`).
 fn spawn_secured(secure: &Secure, run: &str, extra: &[&str]) -> Child {
     let launcher = secure.config_str("launcher");
     let worker = secure.config_str("worker");
-    let mut args = with_sets("launch", &SETS, &["--run", run, "--no-record"]);
+    let mut args = with_sets("launch", &SETS, &["--run", run]);
     args.extend(["--zenoh-config", &launcher, "--worker-config", &worker]);
     args.extend_from_slice(extra);
     common::spawn_platoon(&args)
@@ -90,12 +91,21 @@ fn inline() -> serde_json::Value {
 #[test]
 fn secured_runs_equal_inline_mode_in_every_hosting() {
     let secure = Secure::new();
-    let expected = inline();
+    let inline_recording = secure.dir.path().join("inline.mcap");
+    let record = inline_recording.display().to_string();
+    let expected = json(&platoon(&with_sets("run", &SETS, &["--record", &record])));
     for hosting in ["tasks", "workers:2", "processes"] {
         let run = format!("secure-{}", hosting.replace(':', "-"));
-        let output = wait(spawn_secured(&secure, &run, &["--hosting", hosting]));
+        let recording = secure.dir.path().join(format!("{run}.mcap"));
+        let record = recording.display().to_string();
+        let extra = ["--hosting", hosting, "--record", &record];
+        let output = wait(spawn_secured(&secure, &run, &extra));
         assert!(output.status.success(), "{hosting}: {}", stderr(&output));
         assert_eq!(json(&output), expected, "{hosting}");
+        assert!(
+            common::state_payloads(&recording) == common::state_payloads(&inline_recording),
+            "{hosting}: the recordings' states differ"
+        );
     }
 }
 
@@ -191,7 +201,7 @@ fn without_credentials_no_session_joins_and_a_reader_cannot_publish() {
     // The run waits for its observer: every try below meets a live run.
     // With workers the launcher listens on the configuration's endpoint
     // (where the observer connects) and on its own for the workers.
-    let extra = ["--observers", "1", "--hosting", "workers:2"];
+    let extra = ["--observers", "1", "--hosting", "workers:2", "--no-record"];
     let launch = spawn_secured(&secure, run, &extra);
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (output, seen) = runtime.block_on(async {

@@ -237,6 +237,74 @@ mod tests {
     }
 
     #[test]
+    fn driver_noise_is_the_law_plus_sigma_times_the_normal_draw_for_humans_only() {
+        // Four HVs at rest with a 2 m/s² noise: vehicle 1's first command is
+        // the IDM's plus 2 xi_1(0), clamped and moved as section 3 says.
+        let sets = ["penetration=0", "vehicles=4", "duration=1", "warmup=0", "seed=5"];
+        let quiet = scenario(&sets);
+        let noisy = scenario(&[&sets[..], &["noise=2"]].concat());
+        let roster = Roster::build(&noisy);
+        let (mut a, mut b) = (Engine::new(&quiet, &roster), Engine::new(&noisy, &roster));
+        a.advance();
+        b.advance();
+        let xi = crate::random::normal_hash(5, [0x6E6F_6973_65, 1, 0]);
+        let law = 1.0 - (2.0f64 / 245.0).powi(2); // the IDM's first command, as above
+        let command = (law + 2.0 * xi).clamp(crate::update::A_MIN, crate::update::A_MAX);
+        let v = (command * 0.1).max(0.0);
+        assert_eq!(b.states()[1].v, v);
+        assert_eq!(b.states()[1].a, v / 0.1);
+        // Every human draws its own noise; CAVs draw none.
+        assert_ne!(a.states(), b.states());
+        let cavs = ["penetration=1", "strategy=CTG-CTG", "duration=60", "warmup=10"];
+        assert_eq!(
+            run(&scenario(&cavs)),
+            run(&scenario(&[&cavs[..], &["noise=0.5"]].concat()))
+        );
+        // An explicit zero is no noise, bit for bit.
+        let mixed = ["duration=60", "warmup=10"];
+        assert_eq!(
+            run(&scenario(&mixed)),
+            run(&scenario(&[&mixed[..], &["noise=0"]].concat()))
+        );
+    }
+
+    #[test]
+    fn with_driver_noise_a_uniform_ring_of_humans_breaks_down_by_itself() {
+        // 30 IDM drivers on 600 m (gap 15 m): without a perturbation the ring
+        // stays uniform; with a 0.3 m/s² noise a jam forms in which some
+        // vehicle slows to a third of the uniform speed.
+        let slowest = |noise: &str| {
+            let s = scenario(&[
+                "penetration=0",
+                "vehicles=30",
+                "ring_length=600",
+                "duration=900",
+                "warmup=0",
+                noise,
+            ]);
+            let roster = Roster::build(&s);
+            let mut engine = Engine::new(&s, &roster);
+            let (mut uniform, mut slowest) = (0.0, f64::INFINITY);
+            for k in 0..s.steps() {
+                engine.advance();
+                let speeds = engine.states().iter().map(|state| state.v);
+                if k == 3000 {
+                    uniform = engine.states()[0].v;
+                }
+                if k >= 3000 {
+                    slowest = speeds.fold(slowest, f64::min);
+                }
+            }
+            (uniform, slowest)
+        };
+        let (uniform, quiet) = slowest("noise=0");
+        assert!(uniform > 5.0, "{uniform}");
+        assert!((quiet - uniform).abs() < 1e-6, "{quiet} vs {uniform}");
+        let (_, noisy) = slowest("noise=0.3");
+        assert!(noisy < uniform / 3.0, "{noisy} vs {uniform}");
+    }
+
+    #[test]
     fn a_perturbation_overrides_one_command_for_its_window() {
         // Four HVs at rest; vehicle 2 commanded -3 for t in [0, 0.2): it
         // stays at rest for steps 0 and 1 (the speed clamp), then drives.

@@ -181,7 +181,7 @@ fn vehicles_fit(s: &Scenario) -> Result<(), String> {
 }
 
 /// Every scenario key, in the order of a results file's columns.
-pub static KEYS: [Key; 21] = [
+pub static KEYS: [Key; 22] = [
     Key {
         name: "name",
         meaning: "label of the run",
@@ -323,7 +323,7 @@ pub static KEYS: [Key; 21] = [
     },
     Key {
         name: "seed",
-        meaning: "seed of the Markov composition and of the V2V loss draws",
+        meaning: "seed of the Markov composition, the V2V loss draws and the driver noise",
         replay: Replay::Fixed,
         read: |s, v| {
             s.seed = v
@@ -429,6 +429,20 @@ pub static KEYS: [Key; 21] = [
         check: |s| require(s.perturbation.accel.is_finite(), "an acceleration (m/s²)"),
     },
     Key {
+        name: "noise",
+        meaning: "standard deviation (m/s²) of a Gaussian term on each human driver's command, \
+                  a pure draw of seed, vehicle and step; 0 = off",
+        replay: Replay::Free,
+        read: |s, v| put(&mut s.noise, number(v)),
+        show: |s| s.noise.to_string(),
+        check: |s| {
+            require(
+                s.noise.is_finite() && s.noise >= 0.0,
+                "a standard deviation >= 0 (m/s²; 0 = off)",
+            )
+        },
+    },
+    Key {
         name: "external",
         meaning: "vehicles whose commands come from controllers outside (`3`, `[3, 7]`, \
                   `\"3,7-9\"`; see docs/external.md); `launch` only",
@@ -522,6 +536,7 @@ mod tests {
             "perturbation.at=5",
             "perturbation.duration=1",
             "perturbation.accel=-3",
+            "noise=0.2",
             "external=3,5-6",
         ] {
             changed.assign(set).unwrap();
@@ -572,7 +587,7 @@ mod tests {
             names(|key| key.replay == Replay::Free),
             "name, strategy, topology.kind, warmup, lag, delay_steps, loss, \
              perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel, \
-             external"
+             noise, external"
         );
         assert_eq!(find("topology.kind").map(Key::table), Some("topology"));
         assert!(find("kind").is_none());

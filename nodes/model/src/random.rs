@@ -45,6 +45,17 @@ pub fn uniform_hash(seed: u64, words: &[u64]) -> f64 {
     unit(z)
 }
 
+/// A standard normal draw that is a pure function of its arguments:
+/// Box-Muller, `sqrt(-2 ln(1 - u1)) cos(2 pi u2)`, with `u1` and `u2` the
+/// [`uniform_hash`] draws of `words` followed by 0 and by 1 (docs/model.md
+/// section 10.7; `1 - u1` is in (0, 1], so the logarithm is finite).
+pub fn normal_hash(seed: u64, words: [u64; 3]) -> f64 {
+    let [a, b, c] = words;
+    let u1 = uniform_hash(seed, &[a, b, c, 0]);
+    let u2 = uniform_hash(seed, &[a, b, c, 1]);
+    (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -66,5 +77,23 @@ mod tests {
         assert_eq!(uniform_hash(1, &[2, 3, 4]), uniform_hash(1, &[2, 3, 4]));
         assert_ne!(uniform_hash(1, &[2, 3, 4]), uniform_hash(1, &[3, 2, 4]));
         assert!((0.0..1.0).contains(&uniform_hash(9, &[u64::MAX])));
+    }
+
+    #[test]
+    fn normal_draws_are_box_muller_of_two_uniform_hashes_and_standard() {
+        let (u1, u2) = (uniform_hash(7, &[1, 2, 3, 0]), uniform_hash(7, &[1, 2, 3, 1]));
+        let expected = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
+        assert_eq!(normal_hash(7, [1, 2, 3]).to_bits(), expected.to_bits());
+        // 200 000 draws: mean 0 and variance 1 within 5 standard errors,
+        // and about 4.55 % beyond two standard deviations.
+        let n = 200_000u64;
+        let draws: Vec<f64> = (0..n).map(|k| normal_hash(1, [9, 4, k])).collect();
+        let mean = draws.iter().sum::<f64>() / n as f64;
+        let variance = draws.iter().map(|z| (z - mean).powi(2)).sum::<f64>() / n as f64;
+        let se = 1.0 / (n as f64).sqrt();
+        assert!(mean.abs() < 5.0 * se, "mean {mean}");
+        assert!((variance - 1.0).abs() < 5.0 * se * 2f64.sqrt(), "variance {variance}");
+        let tails = draws.iter().filter(|z| z.abs() > 2.0).count() as f64 / n as f64;
+        assert!((tails - 0.0455).abs() < 0.003, "tails {tails}");
     }
 }

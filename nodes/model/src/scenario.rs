@@ -82,7 +82,7 @@ pub struct Scenario {
     pub dt: f64,
     /// Samples with t > warmup enter fuel and emissions (s).
     pub warmup: f64,
-    /// Seed of the Markov composition and of the V2V loss draws.
+    /// Seed of the Markov composition, the V2V loss draws and the driver noise.
     pub seed: u64,
     /// What a CAV receives by V2V.
     pub topology: Topology,
@@ -98,6 +98,10 @@ pub struct Scenario {
     /// A command override of one vehicle (model section 10); off while its duration is 0.
     #[serde(default)]
     pub perturbation: Perturbation,
+    /// Standard deviation (m/s²) of the Gaussian term on human drivers'
+    /// commands (model section 10.7); 0 turns it off.
+    #[serde(default)]
+    pub noise: f64,
     /// Vehicles driven by external controllers (ascending, no repeats): the
     /// host keeps their physics, a controller outside gives each command.
     #[serde(default)]
@@ -139,6 +143,7 @@ impl Default for Scenario {
             delay_steps: 0,
             loss: 0.0,
             perturbation: Perturbation::default(),
+            noise: 0.0,
             external: Vec::new(),
         }
     }
@@ -459,7 +464,7 @@ mod tests {
             .to_string();
         assert!(
             message.starts_with("`vehicles` cannot change in a selective replay (recorded 55, asked 40)")
-                && message.ends_with("a replay may set name, strategy, topology.kind, warmup, lag, delay_steps, loss, perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel, external"),
+                && message.ends_with("a replay may set name, strategy, topology.kind, warmup, lag, delay_steps, loss, perturbation.vehicle, perturbation.at, perturbation.duration, perturbation.accel, noise, external"),
             "{message}"
         );
     }

@@ -3,12 +3,17 @@
 //! once it holds the states it reads.
 
 use crate::laws::{CarFollowing, Law, Situation};
+use crate::random::normal_hash;
 use crate::ring::Ring;
 use crate::roster::{Inputs, Vehicle};
 use crate::scenario::{Perturbation, Scenario};
 use crate::update::{advance, Lag};
 use crate::v2v::{Link, Received};
 use crate::Kinematics;
+
+/// The first word of every noise draw, keeping them apart from the V2V
+/// loss draws (`[sender, receiver, step]`) of the same seed: "noise".
+const NOISE_STREAM: u64 = 0x6E6F_6973_65;
 
 /// How commands become motion in a run: the update scheme of model
 /// section 3 with the section-10 extensions that act on it (a perturbation
@@ -20,6 +25,9 @@ pub struct StepRule {
     pub dt: f64,
     lag: Option<Lag>,
     perturbation: Option<Perturbation>,
+    /// Human drivers' noise: its standard deviation (m/s², 0 = off) and seed.
+    noise: f64,
+    seed: u64,
     /// The V2V link (model section 10).
     pub link: Link,
 }
@@ -31,6 +39,8 @@ impl StepRule {
             dt: scenario.dt,
             lag: (scenario.lag > 0.0).then(|| Lag::new(scenario.lag, scenario.dt)),
             perturbation: (scenario.perturbation.duration > 0.0).then_some(scenario.perturbation),
+            noise: scenario.noise,
+            seed: scenario.seed,
             link: Link::new(scenario),
         }
     }
@@ -61,8 +71,20 @@ impl StepRule {
         sent: impl Fn(u32, u64) -> Kinematics,
     ) -> Kinematics {
         let situation = self.situation(vehicle, ring, step, received, &sensed, sent);
-        let command = vehicle.law.acceleration(&situation);
+        let command = vehicle.law.acceleration(&situation) + self.noise(vehicle, step);
         self.apply(vehicle, step, sensed(vehicle.id), command)
+    }
+
+    /// Model section 10.7: a human driver's noise at step k, `sigma xi_i(k)`
+    /// with `xi_i(k)` a standard normal draw of (seed, i, k); 0 for CAVs and
+    /// with the noise off. Part of the driver, not of the physics: an external
+    /// controller's command gets none.
+    #[inline]
+    pub fn noise(&self, vehicle: &Driver, step: u64) -> f64 {
+        if self.noise == 0.0 || !vehicle.human {
+            return 0.0;
+        }
+        self.noise * normal_hash(self.seed, [NOISE_STREAM, u64::from(vehicle.id), step])
     }
 
     /// What the vehicle's law receives at step k: the states it senses and
@@ -116,6 +138,8 @@ pub struct Driver {
     pub inputs: Inputs,
     /// Whether the actuator lag applies (CAVs).
     pub lagged: bool,
+    /// Whether a human drives it (HVs): the driver noise applies.
+    pub human: bool,
 }
 
 impl Driver {
@@ -126,6 +150,7 @@ impl Driver {
             law: Law::new(vehicle.law, vehicle.role),
             inputs: vehicle.inputs,
             lagged: vehicle.role.is_cav(),
+            human: !vehicle.role.is_cav(),
         }
     }
 }
