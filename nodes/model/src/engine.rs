@@ -240,14 +240,20 @@ mod tests {
     fn driver_noise_is_the_law_plus_sigma_times_the_normal_draw_for_humans_only() {
         // Four HVs at rest with a 2 m/s² noise: vehicle 1's first command is
         // the IDM's plus 2 xi_1(0), clamped and moved as section 3 says.
-        let sets = ["penetration=0", "vehicles=4", "duration=1", "warmup=0", "seed=5"];
+        let sets = [
+            "penetration=0",
+            "vehicles=4",
+            "duration=1",
+            "warmup=0",
+            "seed=5",
+        ];
         let quiet = scenario(&sets);
         let noisy = scenario(&[&sets[..], &["noise=2"]].concat());
         let roster = Roster::build(&noisy);
         let (mut a, mut b) = (Engine::new(&quiet, &roster), Engine::new(&noisy, &roster));
         a.advance();
         b.advance();
-        let xi = crate::random::normal_hash(5, [0x6E6F_6973_65, 1, 0]);
+        let xi = crate::random::normal_hash(5, [crate::step::NOISE_STREAM, 1, 0]);
         let law = 1.0 - (2.0f64 / 245.0).powi(2); // the IDM's first command, as above
         let command = (law + 2.0 * xi).clamp(crate::update::A_MIN, crate::update::A_MAX);
         let v = (command * 0.1).max(0.0);
@@ -255,7 +261,12 @@ mod tests {
         assert_eq!(b.states()[1].a, v / 0.1);
         // Every human draws its own noise; CAVs draw none.
         assert_ne!(a.states(), b.states());
-        let cavs = ["penetration=1", "strategy=CTG-CTG", "duration=60", "warmup=10"];
+        let cavs = [
+            "penetration=1",
+            "strategy=CTG-CTG",
+            "duration=60",
+            "warmup=10",
+        ];
         assert_eq!(
             run(&scenario(&cavs)),
             run(&scenario(&[&cavs[..], &["noise=0.5"]].concat()))

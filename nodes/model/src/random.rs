@@ -81,7 +81,10 @@ mod tests {
 
     #[test]
     fn normal_draws_are_box_muller_of_two_uniform_hashes_and_standard() {
-        let (u1, u2) = (uniform_hash(7, &[1, 2, 3, 0]), uniform_hash(7, &[1, 2, 3, 1]));
+        let (u1, u2) = (
+            uniform_hash(7, &[1, 2, 3, 0]),
+            uniform_hash(7, &[1, 2, 3, 1]),
+        );
         let expected = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
         assert_eq!(normal_hash(7, [1, 2, 3]).to_bits(), expected.to_bits());
         // 200 000 draws: mean 0 and variance 1 within 5 standard errors,
@@ -92,7 +95,10 @@ mod tests {
         let variance = draws.iter().map(|z| (z - mean).powi(2)).sum::<f64>() / n as f64;
         let se = 1.0 / (n as f64).sqrt();
         assert!(mean.abs() < 5.0 * se, "mean {mean}");
-        assert!((variance - 1.0).abs() < 5.0 * se * 2f64.sqrt(), "variance {variance}");
+        assert!(
+            (variance - 1.0).abs() < 5.0 * se * 2f64.sqrt(),
+            "variance {variance}"
+        );
         let tails = draws.iter().filter(|z| z.abs() > 2.0).count() as f64 / n as f64;
         assert!((tails - 0.0455).abs() < 0.003, "tails {tails}");
     }

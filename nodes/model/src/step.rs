@@ -13,7 +13,7 @@ use crate::Kinematics;
 
 /// The first word of every noise draw, keeping them apart from the V2V
 /// loss draws (`[sender, receiver, step]`) of the same seed: "noise".
-const NOISE_STREAM: u64 = 0x6E6F_6973_65;
+pub const NOISE_STREAM: u64 = 0x006E_6F69_7365;
 
 /// How commands become motion in a run: the update scheme of model
 /// section 3 with the section-10 extensions that act on it (a perturbation
