@@ -237,7 +237,7 @@ impl Vehicle {
         let command = match &self.external {
             None => {
                 let situation = self.situation(shared);
-                self.driver.law.acceleration(&situation)
+                shared.rule.command(&self.driver, step, &situation)
             }
             Some(External {
                 observed: Some((seen, _)),

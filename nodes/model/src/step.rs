@@ -71,8 +71,15 @@ impl StepRule {
         sent: impl Fn(u32, u64) -> Kinematics,
     ) -> Kinematics {
         let situation = self.situation(vehicle, ring, step, received, &sensed, sent);
-        let command = vehicle.law.acceleration(&situation) + self.noise(vehicle, step);
+        let command = self.command(vehicle, step, &situation);
         self.apply(vehicle, step, sensed(vehicle.id), command)
+    }
+
+    /// The built-in driver's command at step k: its law's, plus a human
+    /// driver's noise (model section 10.7).
+    #[inline]
+    pub fn command(&self, vehicle: &Driver, step: u64, situation: &Situation) -> f64 {
+        vehicle.law.acceleration(situation) + self.noise(vehicle, step)
     }
 
     /// Model section 10.7: a human driver's noise at step k, `sigma xi_i(k)`
