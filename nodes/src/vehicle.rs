@@ -10,7 +10,7 @@ use std::sync::Arc;
 
 use anyhow::Context;
 use platoon_messages::{Command, Observation, VehicleState};
-use platoon_model::laws::{CarFollowing, Situation};
+use platoon_model::laws::Situation;
 use platoon_model::ring::Ring;
 use platoon_model::run::RunSpec;
 use platoon_model::step::{Driver, StepRule};
