@@ -1,5 +1,5 @@
 #!/bin/sh
-# Makes the certificates of a secured run (launch/secure/README.md):
+# Makes the certificates of a secured run (docs/security.md):
 #
 #   sh launch/secure/make-certificates.sh [DIR] [ADDRESS...]
 #

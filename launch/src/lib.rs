@@ -132,8 +132,8 @@ pub async fn launch(
     let endpoint = match options.hosting {
         Hosting::Tasks => None,
         Hosting::Workers(_) | Hosting::Processes => {
-            let local = format!("{}/127.0.0.1:{}", local_protocol(&bus)?, free_port()?);
             bus.mode = Some("router".into());
+            let local = format!("{}/127.0.0.1:{}", local_protocol(&bus)?, free_port()?);
             bus.listen.push(local.clone());
             Some(local)
         }
@@ -316,11 +316,10 @@ fn spawn_node(
         .arg("node")
         .args(args)
         .args(["--run", run, "--mode", "client", "--connect", endpoint]);
-    // As patient as the clock: for the spec, and for the clock's silence.
-    let patience = options
-        .clock
-        .startup_timeout
-        .max(options.clock.step_timeout);
+    // As patient as the clock: for the spec, and for the clock's silence
+    // (with a margin over the step timeout: the clock's own error comes first).
+    let step = options.clock.step_timeout + Duration::from_secs(5);
+    let patience = options.clock.startup_timeout.max(step);
     command.args(["--patience", &patience.as_secs_f64().to_string()]);
     if let Some(config) = &options.worker_config {
         command.arg("--zenoh-config").arg(config);

@@ -106,12 +106,13 @@ impl BusOptions {
             Some(mode) => mode.clone(),
             None => configured_mode(&config),
         };
-        // Zenoh's defaults listen on every interface: only a file's count.
+        // Zenoh's defaults listen on every interface: only what a file
+        // itself gives counts.
         let (mut listen, mut connect) = match &self.config_file {
-            Some(_) => (
-                configured_endpoints(&config, "listen", &mode)?,
-                configured_endpoints(&config, "connect", &mode)?,
-            ),
+            Some(path) => {
+                let given = given_endpoints(path)?;
+                (given.listen.of(&mode)?, given.connect.of(&mode)?)
+            }
             None => (Vec::new(), Vec::new()),
         };
         listen.extend(self.listen.iter().cloned());
@@ -209,21 +210,51 @@ fn named_mode(config: &Config) -> Option<String> {
     serde_json::from_str::<Option<String>>(&json).ok().flatten()
 }
 
-/// A configuration's `listen` or `connect` endpoints for `mode`: Zenoh
-/// takes either one list or one per mode (`{router: [...], peer: [...]}`).
+/// A session's `listen` or `connect` endpoints for `mode` (after
+/// [`BusOptions::config`] set them).
 fn configured_endpoints(config: &Config, what: &str, mode: &str) -> anyhow::Result<Vec<String>> {
     let json = config
         .get_json(&format!("{what}/endpoints"))
         .map_err(zerr)?;
     let value: serde_json::Value = serde_json::from_str(&json)
         .with_context(|| format!("reading Zenoh {what}/endpoints = {json}"))?;
-    let endpoints = match value {
-        serde_json::Value::Object(mut modes) => modes.remove(mode).unwrap_or_default(),
-        list => list,
-    };
-    let endpoints: Option<Vec<String>> = serde_json::from_value(endpoints)
-        .with_context(|| format!("reading Zenoh {what}/endpoints = {json}"))?;
-    Ok(endpoints.unwrap_or_default())
+    Endpoints(value).of(mode)
+}
+
+/// The endpoints a configuration file itself gives (not Zenoh's defaults,
+/// which listen on every interface).
+struct Given {
+    listen: Endpoints,
+    connect: Endpoints,
+}
+
+/// A `listen` or `connect` endpoints value: one list, or one per mode
+/// (`{router: [...], peer: [...]}`), or nothing.
+struct Endpoints(serde_json::Value);
+
+impl Endpoints {
+    fn of(&self, mode: &str) -> anyhow::Result<Vec<String>> {
+        let endpoints = match &self.0 {
+            serde_json::Value::Object(modes) => modes.get(mode).cloned().unwrap_or_default(),
+            list => list.clone(),
+        };
+        let endpoints: Option<Vec<String>> = serde_json::from_value(endpoints)
+            .with_context(|| format!("reading Zenoh endpoints {}", self.0))?;
+        Ok(endpoints.unwrap_or_default())
+    }
+}
+
+/// What `path` sets under `listen/endpoints` and `connect/endpoints`.
+fn given_endpoints(path: &std::path::Path) -> anyhow::Result<Given> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("reading Zenoh configuration {}", path.display()))?;
+    let file: serde_json::Value = json5::from_str(&text)
+        .with_context(|| format!("reading Zenoh configuration {}", path.display()))?;
+    let endpoints = |what: &str| Endpoints(file[what]["endpoints"].clone());
+    Ok(Given {
+        listen: endpoints("listen"),
+        connect: endpoints("connect"),
+    })
 }
 
 /// Declares a publisher for the lockstep: never drops (blocking congestion
@@ -323,4 +354,57 @@ pub(crate) async fn on_presence(
         })
         .await
         .map_err(zerr)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn file(text: &str) -> (tempfile::TempDir, PathBuf) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("zenoh.json5");
+        std::fs::write(&path, text).unwrap();
+        (dir, path)
+    }
+
+    #[test]
+    fn a_files_endpoints_are_kept_and_the_options_add_to_them_but_zenohs_defaults_are_not() {
+        // Only authentication: Zenoh's default would listen on every
+        // interface (tcp/[::]:0 for a peer, tcp/[::]:7447 for a router).
+        let (_dir, path) =
+            file("{ transport: { auth: { usrpwd: { user: \"u\", password: \"p\" } } } }");
+        let bus = |mode: &str, listen: &[&str]| BusOptions {
+            mode: Some(mode.into()),
+            listen: listen.iter().map(|e| e.to_string()).collect(),
+            config_file: Some(path.clone()),
+            ..BusOptions::default()
+        };
+        assert!(bus("peer", &[]).listen_endpoints().unwrap().is_empty());
+        assert!(bus("router", &[]).listen_endpoints().unwrap().is_empty());
+        let local = "tcp/127.0.0.1:9";
+        assert_eq!(bus("router", &[local]).listen_endpoints().unwrap(), [local]);
+        // A list for every mode, or one per mode; the options' come after.
+        let (_dir, path) = file(
+            "{ listen: { endpoints: { router: [\"tls/0.0.0.0:7447\"], peer: [] } }, \
+               connect: { endpoints: [\"tcp/10.0.0.1:7447\"] } }",
+        );
+        let router = BusOptions {
+            mode: Some("router".into()),
+            listen: vec![local.into()],
+            config_file: Some(path.clone()),
+            ..BusOptions::default()
+        };
+        assert_eq!(
+            router.listen_endpoints().unwrap(),
+            ["tls/0.0.0.0:7447", local]
+        );
+        assert_eq!(router.connect_endpoints().unwrap(), ["tcp/10.0.0.1:7447"]);
+        assert!(router.uses_tls().unwrap());
+        let peer = BusOptions {
+            mode: Some("peer".into()),
+            ..router
+        };
+        assert_eq!(peer.listen_endpoints().unwrap(), [local]);
+        assert!(!peer.uses_tls().unwrap());
+    }
 }

@@ -99,6 +99,8 @@ struct Answer {
     /// told why, as from the clock followed.
     failure: Option<String>,
     clock: Option<ClockId>,
+    /// The event was a tick or control message of the run's clock.
+    from_clock: bool,
     /// The run ended for the host.
     ended: Option<Ended>,
 }
@@ -201,12 +203,14 @@ impl Host {
     fn handle(&mut self, event: Event) -> Answer {
         let mut answer = Answer::default();
         if let Event::Tick(_, from) | Event::Control(_, from) = &event {
-            let binds = matches!(event, Event::Control(Control::Hello, _) | Event::Tick(..));
+            // A host hears Hello before any tick of its run: only Hello binds.
+            let binds = matches!(event, Event::Control(Control::Hello, _));
             if !self.follow.admits(binds, *from) {
                 let what = "a message from another clock than the run's";
                 self.malformed.note(&self.name, "foreign", &what);
                 return answer;
             }
+            answer.from_clock = true;
         }
         match event {
             Event::State(s) => {
@@ -373,9 +377,6 @@ impl Node {
     /// Runs on Zenoh's callback thread: steps the vehicles under the lock,
     /// publishes after releasing it.
     fn deliver(&self, event: Event) {
-        if matches!(event, Event::Tick(..) | Event::Control(..)) {
-            self.heard.now();
-        }
         let hello = matches!(event, Event::Control(Control::Hello, _));
         // Poisoned: a step panicked (reported once, in `bus`); stay silent.
         let Ok(mut host) = self.host.lock() else {
@@ -383,6 +384,9 @@ impl Node {
         };
         let answer = host.handle(event);
         drop(host);
+        if answer.from_clock {
+            self.heard.now();
+        }
         if hello {
             // Gone only when the node is.
             let _ = self.hello_answers.send(answer);

@@ -68,8 +68,8 @@ pub(crate) fn clock_id(attachment: Option<&[u8]>) -> Option<ClockId> {
     attachment?.try_into().ok()
 }
 
-/// The clock a node follows: the one of the first Hello or tick it heard
-/// (a recorder may join a run under way). From then on ticks and control
+/// The clock a node follows: the one of the first Hello it heard (for a
+/// recorder, which may join a run under way, or tick). From then on ticks and control
 /// from any other clock are foreign (a second run under the same id, a
 /// program that publishes on the run's keys) and the node ignores them.
 /// Until then a node takes a Stop or an Error from anyone: a run may fail

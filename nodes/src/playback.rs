@@ -69,7 +69,8 @@ pub async fn run(
             return Ok(Ended::Aborted("the session closed".into()));
         };
         if let Event::Tick(_, from) | Event::Control(_, from) = &event {
-            let binds = matches!(event, Event::Tick(..) | Event::Control(Control::Hello, _));
+            // Hello comes before any tick of its run: only Hello binds.
+            let binds = matches!(event, Event::Control(Control::Hello, _));
             if !follow.admits(binds, *from) {
                 tracing::warn!("playback ignored a message from another clock than the run's");
                 continue;

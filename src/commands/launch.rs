@@ -113,7 +113,9 @@ fn worker_config(args: &Args, bus: &BusOptions) -> anyhow::Result<Option<PathBuf
     if args.hosting == Hosting::Tasks {
         return Ok(None);
     }
+    // As the launcher of worker processes opens it: a router.
     let listening = BusOptions {
+        mode: Some("router".into()),
         listen: Vec::new(),
         ..bus.clone()
     }

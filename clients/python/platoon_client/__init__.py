@@ -48,6 +48,7 @@ def _config(endpoint: Optional[str], config_file: Optional[str]) -> "zenoh.Confi
         config = zenoh.Config.from_file(config_file)
     config.insert_json5("mode", '"client"')
     if endpoint is not None:
+        # In place of the file's: a client needs one way in.
         config.insert_json5("connect/endpoints", json.dumps([endpoint]))
     return config
 
@@ -63,7 +64,8 @@ def open_session(
             return zenoh.open(_config(endpoint, config_file))
         except zenoh.ZError as error:
             if time.monotonic() > deadline:
-                raise ConnectionError(f"cannot connect to {endpoint}: {error}") from error
+                where = endpoint or f"the endpoints of {config_file}"
+                raise ConnectionError(f"cannot connect to {where}: {error}") from error
             time.sleep(0.05)
 
 
