@@ -45,6 +45,8 @@ enum Command {
     Stability(commands::stability::Args),
     /// Simulated composition against Eqs. 1-6 (paper Section 3.5, Table 1).
     Composition(commands::composition::Args),
+    /// Watch a recording, or a run on the bus, in the browser.
+    View(commands::view::Args),
 }
 
 use platoon_model::BadInput;
@@ -116,5 +118,6 @@ fn dispatch(command: Command) -> anyhow::Result<()> {
         Command::Export(args) => commands::recording::export(args),
         Command::Stability(args) => commands::stability::main(args),
         Command::Composition(args) => commands::composition::main(args),
+        Command::View(args) => commands::view::main(args),
     }
 }

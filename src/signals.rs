@@ -112,6 +112,12 @@ pub fn exit_code() -> Option<u8> {
     }
 }
 
+/// Forgets the signal that came: it ended only what was left to do (a
+/// view kept up after its run), so the command exits as it would have.
+pub fn forget() {
+    CAUGHT.store(0, Ordering::SeqCst);
+}
+
 /// Resolves with the signal's name once one has come ([`install`] first).
 pub async fn stopped() -> String {
     let Some(news) = NEWS.get() else {

@@ -125,7 +125,7 @@ fn local_protocol(bus: &BusOptions) -> anyhow::Result<&'static str> {
 pub async fn launch(
     spec: Arc<RunSpec>,
     options: &LaunchOptions,
-    progress: impl FnMut(u64),
+    progress: impl FnMut(clock::Finished),
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<Outcome> {
     let mut bus = options.bus.clone();
@@ -242,7 +242,7 @@ pub(crate) async fn lockstep(
     record: Option<&Path>,
     clock_options: &ClockOptions,
     start: impl FnOnce(&Session) -> anyhow::Result<Nodes>,
-    progress: impl FnMut(u64),
+    progress: impl FnMut(clock::Finished),
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<(ClockReport, Option<RecorderReport>)> {
     let writer = record

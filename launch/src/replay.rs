@@ -199,7 +199,7 @@ pub async fn replay_live(
     sets: &[String],
     record: Option<PathBuf>,
     bus: &BusOptions,
-    progress: impl FnMut(u64),
+    progress: impl FnMut(platoon_nodes::clock::Finished),
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<LiveOutcome> {
     let recorded = RecordingReader::open(path)?.spec().clone();

@@ -93,6 +93,18 @@ enum Event {
     },
 }
 
+/// A finished step, as the clock tells its watcher (a progress bar, the
+/// view): every vehicle's state of the step and the run's metrics so far.
+#[derive(Debug, Clone, Copy)]
+pub struct Finished<'a> {
+    /// The step k whose states are all in.
+    pub step: u64,
+    /// Every vehicle's state of step k, by id.
+    pub states: &'a [Kinematics],
+    /// The run's metrics up to and including step k.
+    pub metrics: &'a Metrics,
+}
+
 /// Runs the clock of `spec` on `session`. `progress` is told every finished
 /// step; `cancel` (a signal, whose name it gives) aborts the run. A failure once the clock is on
 /// the bus (in the handshake or a step) is told to every node
@@ -101,7 +113,7 @@ pub async fn run(
     session: &Session,
     spec: &RunSpec,
     options: &ClockOptions,
-    mut progress: impl FnMut(u64),
+    mut progress: impl FnMut(Finished),
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<ClockReport> {
     let run = spec.run.as_str();
@@ -247,7 +259,7 @@ impl Clock<'_> {
     /// The handshake, then every step; the wall time the lockstep started.
     async fn steps(
         &mut self,
-        progress: &mut impl FnMut(u64),
+        progress: &mut impl FnMut(Finished),
         cancel: &mut Pin<&mut impl Future<Output = String>>,
     ) -> anyhow::Result<Instant> {
         let handshake = Instant::now();
@@ -262,15 +274,23 @@ impl Clock<'_> {
         self.publish(&self.control, &Control::Start { steps })
             .await?;
         let started = Instant::now();
-        progress(0);
+        progress(self.finished(0));
         for k in 0..steps {
             self.step(k, cancel).await?;
             let next = k + 1;
             self.metrics
                 .observe(self.spec.scenario.time(next), &self.lockstep.states);
-            progress(next);
+            progress(self.finished(next));
         }
         Ok(started)
+    }
+
+    fn finished(&self, step: u64) -> Finished<'_> {
+        Finished {
+            step,
+            states: &self.lockstep.states,
+            metrics: &self.metrics,
+        }
     }
 
     /// Repeats Hello until every vehicle and the recorder are ready and

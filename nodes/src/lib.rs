@@ -32,6 +32,7 @@ pub mod clock;
 pub mod controller;
 pub mod host;
 mod neighbours;
+pub mod observer;
 pub mod playback;
 pub mod recorder;
 pub mod spec;

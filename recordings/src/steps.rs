@@ -88,7 +88,7 @@ impl Steps {
     }
 
     /// How far the pass got.
-    pub(crate) fn read(&self) -> StepsRead {
+    pub fn read(&self) -> StepsRead {
         StepsRead {
             complete: self.next,
             truncated: self.truncated.clone(),

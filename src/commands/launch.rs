@@ -10,6 +10,9 @@ use platoon_messages::topics;
 use platoon_model::run::RunSpec;
 use platoon_nodes::bus::check_vehicles_per_process;
 use platoon_nodes::clock::{self, ClockOptions};
+use platoon_nodes::Ended;
+use platoon_view::feed::Feed;
+use platoon_view::picture::Origin;
 
 use super::bus::BusArgs;
 use crate::output;
@@ -62,6 +65,15 @@ pub struct Args {
     /// Print the summary as one JSON object.
     #[arg(long)]
     json: bool,
+    /// Show the run in the browser: serves a page at ADDR [default: a free
+    /// port on 127.0.0.1] and prints its URL. The page stays up after the
+    /// run until Ctrl-C. It never sets the run's pace.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1,
+          default_missing_value = super::view::DEFAULT_ADDRESS)]
+    view: Option<std::net::SocketAddr>,
+    /// With --view: start the run only once a page is open (Ctrl-C gives up).
+    #[arg(long, requires = "view")]
+    view_wait: bool,
 }
 
 /// A run id from the scenario name and the clock, safe in a key expression
@@ -208,6 +220,10 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     }
     // The children's link is TLS when the launcher listens on TLS.
     options.bus.one_thread_for_tls()?;
+    let view = args
+        .view
+        .map(|address| super::view::bind("--view", address))
+        .transpose()?;
     crate::signals::install()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -217,13 +233,63 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         spec.scenario.dt,
         spec.roster.ring.vehicles,
     );
+    // The view's sampler hears every step; its server runs beside the run.
+    let (mut sampler, page) = match view {
+        Some(bound) => {
+            let (feed, sampler) = Feed::new(&spec, Origin::Live);
+            let server = runtime.spawn(platoon_view::serve(
+                bound,
+                platoon_view::Source::Feed(feed.clone()),
+            ));
+            (Some(sampler), Some((feed, server)))
+        }
+        None => (None, None),
+    };
+    if let (true, Some((feed, _))) = (args.view_wait, &page) {
+        eprintln!("view: waiting for a page to open");
+        runtime.block_on(async {
+            tokio::select! {
+                () = feed.first_page() => Ok(()),
+                why = crate::signals::stopped() => Err(anyhow::anyhow!("no run: stopped by {why} before a page opened")),
+            }
+        })?;
+    }
     let outcome = runtime.block_on(platoon_launch::launch(
         spec.clone(),
         &options,
-        |step| progress.set(step),
+        |done| {
+            progress.set(done.step);
+            if let Some(sampler) = &mut sampler {
+                sampler.step(done.step, done.states, done.metrics);
+            }
+        },
         crate::signals::stopped(),
     ));
     progress.finish();
+    let result = report(&args, outcome);
+    if let Some((feed, server)) = page {
+        super::view::end_feed(
+            &feed,
+            &match &result {
+                Ok(()) => Ended::Stopped,
+                Err(e) => Ended::Aborted(format!("{e:#}")),
+            },
+        );
+        // A signal asked for the end: no lingering then.
+        if crate::signals::caught().is_none() {
+            let what = match &result {
+                Ok(()) => "the run is over; the page shows its end".to_string(),
+                Err(e) => format!("the run failed ({e:#}); the page shows how far it got"),
+            };
+            runtime.block_on(super::view::linger(server, &what))?;
+        }
+    }
+    result
+}
+
+/// What the launch prints at its end: the rate, warnings, the recording and
+/// the summary.
+fn report(args: &Args, outcome: anyhow::Result<platoon_launch::Outcome>) -> anyhow::Result<()> {
     let outcome = outcome?;
     output::rate(
         outcome.summary.steps,

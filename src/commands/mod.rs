@@ -9,6 +9,7 @@ pub mod replay;
 pub mod run;
 pub mod stability;
 pub mod sweep;
+pub mod view;
 
 use std::path::Path;
 

@@ -147,8 +147,14 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                     spec.roster.ring.vehicles,
                 );
                 let stopped = crate::signals::stopped();
-                let report =
-                    clock::run(&session, &spec, &options, |s| progress.set(s), stopped).await;
+                let report = clock::run(
+                    &session,
+                    &spec,
+                    &options,
+                    |done| progress.set(done.step),
+                    stopped,
+                )
+                .await;
                 progress.finish();
                 let report = report?;
                 output::rate(
@@ -160,7 +166,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                 output::summary(&report.summary, json)
             }
             Node::Vehicle { id, common } => {
-                let (session, spec) = join(&common, true).await?;
+                let (session, spec) = join_as(&common, true).await?;
                 let silence = Some(super::launch::timeout("patience", common.patience)?);
                 let vehicle = host::run(session.clone(), spec, vec![id], silence);
                 let ended = until_stopped(&session, vehicle);
@@ -173,14 +179,14 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                         "--vehicles {e} in one process (Zenoh's send queue)"
                     ))
                 })?;
-                let (session, spec) = join(&common, true).await?;
+                let (session, spec) = join_as(&common, true).await?;
                 let silence = Some(super::launch::timeout("patience", common.patience)?);
                 let worker = worker::run(session.clone(), spec, ids, silence);
                 let ended = until_stopped(&session, worker);
                 finish(ended.await?)
             }
             Node::Recorder { out, common } => {
-                let (session, spec) = join(&common, false).await?;
+                let (session, spec) = join_as(&common, false).await?;
                 let writer = platoon_recordings::RecordingWriter::create(&out, &spec)?;
                 let stopped = crate::signals::stopped();
                 let report = recorder::run(session, spec, writer, stopped).await?;
@@ -195,13 +201,18 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     })
 }
 
-async fn join(
-    common: &Common,
+/// Joins run `run` as a node started by hand: opens the session (a client
+/// of what it connects to; a peer that others reach when it only listens)
+/// and fetches the run's spec from its clock.
+pub(crate) async fn join(
+    run: &str,
+    mode: Option<String>,
+    patience: f64,
+    bus: &BusArgs,
     hosts_vehicles: bool,
 ) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
-    // A client of what it connects to; a peer that others reach when it
-    // only listens.
-    let bus = common.bus.options(common.mode.clone())?;
+    super::launch::run_id(Some(run), "")?;
+    let bus = bus.options(mode)?;
     let connect = bus.connect_endpoints()?;
     let mode = match bus.named_mode()? {
         Some(mode) => mode,
@@ -215,7 +226,7 @@ async fn join(
              for others to connect to",
         ));
     }
-    let patience = super::launch::timeout("patience", common.patience)?;
+    let patience = super::launch::timeout("patience", patience)?;
     let session = BusOptions {
         mode: Some(mode.clone()),
         hosts_vehicles,
@@ -226,11 +237,26 @@ async fn join(
     .await?;
     let spec = spec::fetch(
         &session,
-        &common.run,
+        run,
         Duration::max(patience, Duration::from_millis(1)),
     )
     .await?;
     Ok((session, Arc::new(spec)))
+}
+
+/// [`join`] with a node's common arguments.
+async fn join_as(
+    common: &Common,
+    hosts_vehicles: bool,
+) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
+    join(
+        &common.run,
+        common.mode.clone(),
+        common.patience,
+        &common.bus,
+        hosts_vehicles,
+    )
+    .await
 }
 
 /// Runs a node until its run ends or a signal comes; then the session is

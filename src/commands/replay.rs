@@ -93,7 +93,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             &args.sets,
             args.record.clone(),
             &bus,
-            |s| progress.set(s),
+            |done| progress.set(done.step),
             cancel,
         ));
         progress.finish();

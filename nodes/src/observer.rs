@@ -1,0 +1,314 @@
+//! An outside observer of a run (`platoon view --connect`): it takes no
+//! part in the lockstep, only listens. It gathers each step's states, folds
+//! the run's metrics as the clock does, and tells its watcher every complete
+//! step in order, with the same [`Finished`] the clock gives. It follows the
+//! clock of the first Hello or tick it hears ([`crate::Follow`]), and it may
+//! join a run under way: it starts at the first step it sees complete.
+//!
+//! While it watches, it holds the token `alive/observer/<name>`, so a
+//! launcher started with `--observers 1` waits for it before the first step.
+
+use std::collections::BTreeMap;
+use std::time::Duration;
+
+use platoon_messages::{codec, topics, Control, Tick, VehicleState};
+use platoon_model::metrics::Metrics;
+use platoon_model::run::RunSpec;
+use platoon_model::Kinematics;
+use tokio::sync::mpsc;
+use zenoh::Session;
+
+use crate::bus::{forward, on_departure, zerr};
+use crate::clock::{Finished, OBSERVER};
+use crate::{ClockId, Ended, Follow, Malformed};
+
+/// How long after Stop the observer waits for the last step's states,
+/// which may arrive after it (they take another path).
+const GRACE: Duration = Duration::from_secs(1);
+
+/// Steps gathered at once: a step is complete a few messages after it
+/// began, so more in flight means states of steps long gone (from before
+/// the observer joined, or forged).
+const IN_FLIGHT: usize = 8;
+
+enum Event {
+    State(VehicleState),
+    Tick(Option<ClockId>),
+    Control(Control, Option<ClockId>),
+    ClockLeft,
+    Malformed(String, String),
+}
+
+/// Watches run `spec` on `session` as observer `name`, telling `each` every
+/// complete step, until the run stops (Ok(Stopped)), fails or its clock
+/// leaves (Ok(Aborted)).
+pub async fn watch(
+    session: &Session,
+    spec: &RunSpec,
+    name: &str,
+    mut each: impl FnMut(Finished),
+) -> anyhow::Result<Ended> {
+    let run = spec.run.as_str();
+    let (events, mut inbox) = mpsc::unbounded_channel();
+    let _states = forward(
+        session,
+        topics::all_vehicle_states(run),
+        events.clone(),
+        |key, payload, _| {
+            Some(match codec::decode::<VehicleState>(payload) {
+                Ok(state) => Event::State(state),
+                Err(e) => Event::Malformed(key.into(), e.to_string()),
+            })
+        },
+    )
+    .await?;
+    let _ticks = forward(
+        session,
+        topics::clock(run),
+        events.clone(),
+        |key, payload, from| {
+            Some(match codec::decode::<Tick>(payload) {
+                Ok(_) => Event::Tick(from),
+                Err(e) => Event::Malformed(key.into(), e.to_string()),
+            })
+        },
+    )
+    .await?;
+    let _control = forward(
+        session,
+        topics::control(run),
+        events.clone(),
+        |key, payload, from| {
+            Some(match codec::decode::<Control>(payload) {
+                Ok(control) => Event::Control(control, from),
+                Err(e) => Event::Malformed(key.into(), e.to_string()),
+            })
+        },
+    )
+    .await?;
+    let _clock = {
+        let events = events.clone();
+        on_departure(session, topics::alive(run, "clock"), move |_| {
+            let _ = events.send(Event::ClockLeft);
+        })
+        .await?
+    };
+    drop(events);
+    let _token = session
+        .liveliness()
+        .declare_token(topics::alive(run, &format!("{OBSERVER}{name}")))
+        .await
+        .map_err(zerr)?;
+
+    let mut gather = Gather::new(spec);
+    let mut follow = Follow::default();
+    let mut malformed = Malformed::default();
+    let node = format!("observer {name}");
+    let mut ended: Option<Ended> = None;
+    let mut deadline = None;
+    loop {
+        let event = match deadline {
+            None => inbox.recv().await,
+            Some(deadline) => match tokio::time::timeout_at(deadline, inbox.recv()).await {
+                Ok(event) => event,
+                Err(_) => break,
+            },
+        };
+        match event {
+            None => break,
+            Some(Event::State(state)) => {
+                if let Some(step) = gather.offer(&state) {
+                    each(gather.finished(step));
+                }
+            }
+            Some(Event::Tick(from)) => {
+                follow.admits(true, from);
+            }
+            Some(Event::Control(control, from)) => {
+                let binds = matches!(control, Control::Hello);
+                if !follow.admits(binds, from) {
+                    continue;
+                }
+                let end = match control {
+                    Control::Stop => Ended::Stopped,
+                    Control::Error { message } => Ended::Aborted(message),
+                    Control::Hello | Control::Start { .. } => continue,
+                };
+                ended.get_or_insert(end);
+                deadline.get_or_insert(tokio::time::Instant::now() + GRACE);
+            }
+            Some(Event::ClockLeft) => {
+                deadline.get_or_insert(tokio::time::Instant::now() + GRACE);
+            }
+            Some(Event::Malformed(key, why)) => malformed.note(&node, &key, &why),
+        }
+        if gather.seen_last() && deadline.is_some() {
+            break;
+        }
+    }
+    Ok(match ended {
+        Some(Ended::Stopped) if !gather.seen_last() => Ended::Aborted(format!(
+            "the run stopped, but the observer saw its steps only up to {}",
+            gather.last_seen().map_or("none".into(), |k| k.to_string())
+        )),
+        Some(end) => end,
+        None if gather.seen_last() => Ended::Stopped,
+        None => Ended::Aborted("the clock left the run".into()),
+    })
+}
+
+/// The states of the steps in flight, free of I/O: states in, complete
+/// steps out, in order, with the metrics folded.
+struct Gather {
+    n: usize,
+    last_step: u64,
+    dt: f64,
+    /// Step → its states, which vehicles are in, how many.
+    pending: BTreeMap<u64, (Vec<Kinematics>, Vec<bool>, usize)>,
+    /// The next step to complete, once one has.
+    next: Option<u64>,
+    states: Vec<Kinematics>,
+    metrics: Metrics,
+}
+
+impl Gather {
+    fn new(spec: &RunSpec) -> Gather {
+        let ring = spec.roster.ring();
+        Gather {
+            n: ring.vehicles as usize,
+            last_step: spec.scenario.steps(),
+            dt: spec.scenario.dt,
+            pending: BTreeMap::new(),
+            next: None,
+            states: Vec::new(),
+            metrics: Metrics::new(ring, spec.scenario.warmup),
+        }
+    }
+
+    /// Takes a state (the first of each vehicle and step; a state of no
+    /// vehicle or step of the run, of a step done, or not finite, is
+    /// dropped); returns the step it completes, if any. Steps that can no
+    /// longer complete (begun before the observer joined) are dropped.
+    fn offer(&mut self, state: &VehicleState) -> Option<u64> {
+        let i = state.id as usize;
+        let finite = [state.x, state.v, state.a].iter().all(|x| x.is_finite());
+        let done = self.next.is_some_and(|next| state.step < next);
+        if i >= self.n || state.step > self.last_step || !finite || done {
+            return None;
+        }
+        if !self.pending.contains_key(&state.step) && self.pending.len() == IN_FLIGHT {
+            let oldest = *self.pending.keys().next().expect("steps in flight");
+            if oldest > state.step {
+                return None;
+            }
+            self.pending.remove(&oldest);
+        }
+        let n = self.n;
+        let (states, have, count) = self
+            .pending
+            .entry(state.step)
+            .or_insert_with(|| (vec![Kinematics::default(); n], vec![false; n], 0));
+        if have[i] {
+            return None;
+        }
+        have[i] = true;
+        states[i] = Kinematics::from(state);
+        *count += 1;
+        if *count < n {
+            return None;
+        }
+        let step = state.step;
+        // Earlier steps still gathering will not complete now.
+        self.pending = self.pending.split_off(&step);
+        let (states, _, _) = self.pending.remove(&step).expect("the completed step");
+        self.metrics.observe(step as f64 * self.dt, &states);
+        self.states = states;
+        self.next = Some(step + 1);
+        Some(step)
+    }
+
+    fn finished(&self, step: u64) -> Finished<'_> {
+        Finished {
+            step,
+            states: &self.states,
+            metrics: &self.metrics,
+        }
+    }
+
+    fn last_seen(&self) -> Option<u64> {
+        self.next.map(|next| next - 1)
+    }
+
+    fn seen_last(&self) -> bool {
+        self.last_seen() == Some(self.last_step)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use platoon_model::scenario::Scenario;
+
+    fn state(id: u32, step: u64, x: f64) -> VehicleState {
+        VehicleState {
+            id,
+            step,
+            t: step as f64 * 0.1,
+            x,
+            v: 1.0,
+            a: 0.0,
+        }
+    }
+
+    #[test]
+    fn steps_complete_in_order_from_the_first_seen_whole() {
+        let scenario = Scenario {
+            ring_length: 100.0,
+            vehicles: Some(3),
+            duration: 1.0,
+            ..Scenario::default()
+        };
+        let spec = RunSpec::new("r", scenario, "");
+        assert_eq!(spec.roster.ring.vehicles, 3);
+        let mut gather = Gather::new(&spec);
+        // Joined during step 4: vehicle 0's step-4 state was missed.
+        assert_eq!(gather.offer(&state(1, 4, 50.0)), None);
+        assert_eq!(gather.offer(&state(2, 4, 20.0)), None);
+        for id in 0..2 {
+            assert_eq!(gather.offer(&state(id, 5, 80.0 - 30.0 * id as f64)), None);
+        }
+        // A second state of vehicle 1 at step 5 is not taken.
+        assert_eq!(gather.offer(&state(1, 5, 0.0)), None);
+        assert_eq!(gather.offer(&state(2, 5, 20.0)), Some(5));
+        assert_eq!(gather.states[1].x, 50.0);
+        // Step 4 can no longer complete: dropped, and later states of it too.
+        assert!(gather.pending.is_empty());
+        assert_eq!(gather.offer(&state(0, 4, 90.0)), None);
+        assert!(gather.pending.is_empty());
+        // States of no vehicle, beyond the last step, or not finite.
+        assert_eq!(gather.offer(&state(3, 6, 1.0)), None);
+        assert_eq!(gather.offer(&state(0, 11, 1.0)), None);
+        assert_eq!(gather.offer(&state(0, 6, f64::NAN)), None);
+        assert!(gather.pending.is_empty());
+        // The metrics saw step 5 only: vehicle 0's gap to vehicle 2 across
+        // the seam, 20 + 100 - 80 - 5.
+        assert_eq!(gather.metrics.per_vehicle()[0].min_gap, 35.0);
+        assert_eq!(gather.last_seen(), Some(5));
+        assert!(!gather.seen_last());
+    }
+
+    #[test]
+    fn forged_far_steps_do_not_pile_up() {
+        let scenario = Scenario {
+            duration: 1000.0,
+            ..Scenario::default()
+        };
+        let spec = RunSpec::new("r", scenario, "");
+        let mut gather = Gather::new(&spec);
+        for step in 0..100 {
+            gather.offer(&state(0, 1000 + step, 1.0));
+        }
+        assert_eq!(gather.pending.len(), IN_FLIGHT);
+        assert_eq!(*gather.pending.keys().next().unwrap(), 1092);
+    }
+}

@@ -1,0 +1,71 @@
+// Drives headless chromium (Debian's, by playwright-core) against a view
+// page for tests/view.rs, and prints what it saw as one JSON line.
+//
+//   node drive.mjs live URL SCREENSHOT.png
+//   node drive.mjs recording URL SCREENSHOT.png SEEK_SECONDS
+//
+// `live`: waits for the page to know the run and draw a frame, reads the
+// step counter twice a second apart, takes a screenshot of the ring, and
+// closes the browser (mid-run). `recording`: seeks to SEEK_SECONDS and
+// reads the step shown, then plays at 10x for a second and reads it again.
+import { chromium } from "playwright-core";
+
+const [mode, url, screenshot, seek] = process.argv.slice(2);
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+  args: [
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+  ],
+});
+const result = {};
+try {
+  const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
+  const errors = [];
+  page.on("pageerror", (error) => errors.push(String(error)));
+  await page.goto(url);
+  await page.waitForFunction(() => document.body.dataset.vehicles && document.body.dataset.step, null, {
+    timeout: 30000,
+  });
+  const read = () =>
+    page.evaluate(() => ({
+      step: Number(document.body.dataset.step),
+      t: Number(document.body.dataset.t),
+      vehicles: Number(document.body.dataset.vehicles),
+      drawn: Number(document.getElementById("ring").dataset.drawn),
+      state: document.body.dataset.state,
+      shown: document.getElementById("step").textContent,
+      figures: document.getElementById("mean-speed").textContent,
+      rows: document.querySelectorAll("#roster tbody tr").length,
+    }));
+  result.first = await read();
+  if (mode === "live") {
+    await page.waitForTimeout(1000);
+    result.second = await read();
+  } else {
+    await page.fill("#seek-to", seek);
+    await page.dispatchEvent("#seek-to", "change");
+    const wanted = Number(seek);
+    await page.waitForFunction((t) => Math.abs(Number(document.body.dataset.t) - t) < 1e-6, wanted, {
+      timeout: 10000,
+    });
+    result.sought = await read();
+    await page.selectOption("#speed", "10");
+    await page.click("#play");
+    await page.waitForTimeout(1000);
+    result.played = await read();
+    await page.click("#play");
+  }
+  // A frame drawn after the last read, for the screenshot.
+  await page.waitForTimeout(100);
+  await page.locator("#ring").screenshot({ path: screenshot });
+  result.errors = errors;
+} finally {
+  await browser.close();
+}
+console.log(JSON.stringify(result));

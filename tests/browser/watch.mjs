@@ -1,0 +1,28 @@
+// Keeps a view page open in headless chromium until the run it shows is
+// over, for benches/view.rs; prints the frames the page drew and over how
+// long, as one JSON line.
+//
+//   node watch.mjs URL
+import { chromium } from "playwright-core";
+
+const [url] = process.argv.slice(2);
+const browser = await chromium.launch({
+  executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
+  args: ["--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+         "--disable-background-networking", "--disable-component-update", "--disable-sync"],
+});
+try {
+  const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
+  await page.goto(url);
+  await page.waitForFunction(() => document.body.dataset.frames > 0, null, { timeout: 60000 });
+  const started = Date.now();
+  await page.waitForFunction(() => document.body.dataset.state === "run complete", null, {
+    timeout: 600000,
+    polling: 200,
+  });
+  const seconds = (Date.now() - started) / 1000;
+  const frames = await page.evaluate(() => Number(document.body.dataset.frames));
+  console.log(JSON.stringify({ frames, seconds }));
+} finally {
+  await browser.close();
+}

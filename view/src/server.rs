@@ -1,0 +1,207 @@
+//! The web server: the page's three files and its socket.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+
+use axum::extract::ws::{Message as WsMessage, WebSocket, WebSocketUpgrade};
+use axum::extract::State;
+use axum::http::header;
+use axum::response::IntoResponse;
+use axum::routing::get;
+use axum::Router;
+use tokio::time::{Instant, MissedTickBehavior};
+
+use crate::feed::{Cursor, End, Feed, FRAME_INTERVAL};
+use crate::picture::Message;
+use crate::recording::{Player, Recording, Request};
+
+/// What a view shows.
+#[derive(Debug, Clone)]
+pub enum Source {
+    /// A run as it goes.
+    Feed(Arc<Feed>),
+    /// A recording.
+    Recording(Arc<Recording>),
+}
+
+/// A view that cannot start.
+#[derive(Debug, thiserror::Error)]
+pub enum ViewError {
+    /// The address is taken or not this host's.
+    #[error("cannot serve the view on {address}: {reason}")]
+    Bind {
+        /// The address asked for.
+        address: SocketAddr,
+        /// Why.
+        reason: std::io::Error,
+    },
+}
+
+/// The view's port, taken.
+#[derive(Debug)]
+pub struct Bound {
+    listener: std::net::TcpListener,
+    /// The page's address, `http://IP:PORT/`.
+    pub url: String,
+}
+
+/// Takes `address` (port 0: a free one) for the view before anything
+/// starts, so that a taken port fails first.
+pub fn bind(address: SocketAddr) -> Result<Bound, ViewError> {
+    let bound = || {
+        let listener = std::net::TcpListener::bind(address)?;
+        listener.set_nonblocking(true)?;
+        let url = format!("http://{}/", listener.local_addr()?);
+        Ok(Bound { listener, url })
+    };
+    bound().map_err(|reason| ViewError::Bind { address, reason })
+}
+
+/// Serves the page for `source` on `bound` until the task is dropped (the
+/// pages' sockets with it: a page keeps what it was sent).
+pub async fn serve(bound: Bound, source: Source) -> std::io::Result<()> {
+    let listener = tokio::net::TcpListener::from_std(bound.listener)?;
+    let page = Router::new()
+        .route("/", get(|| async { asset("text/html", INDEX) }))
+        .route(
+            "/view.js",
+            get(|| async { asset("text/javascript", SCRIPT) }),
+        )
+        .route("/view.css", get(|| async { asset("text/css", STYLE) }))
+        .route("/ws", get(socket))
+        .with_state(source);
+    axum::serve(listener, page).await
+}
+
+const INDEX: &str = include_str!("../assets/index.html");
+const SCRIPT: &str = include_str!("../assets/view.js");
+const STYLE: &str = include_str!("../assets/view.css");
+
+fn asset(kind: &'static str, body: &'static str) -> impl IntoResponse {
+    (
+        [
+            (header::CONTENT_TYPE, kind),
+            (header::CACHE_CONTROL, "no-cache"),
+        ],
+        body,
+    )
+}
+
+async fn socket(upgrade: WebSocketUpgrade, State(source): State<Source>) -> impl IntoResponse {
+    upgrade.on_upgrade(move |socket| async move {
+        let gone = match source {
+            Source::Feed(feed) => follow(socket, feed).await,
+            Source::Recording(recording) => play(socket, recording).await,
+        };
+        tracing::debug!("a page left the view: {gone}");
+    })
+}
+
+/// Why a socket ended.
+type Gone = &'static str;
+
+async fn send(socket: &mut WebSocket, text: String) -> Result<(), Gone> {
+    socket
+        .send(WsMessage::Text(text.into()))
+        .await
+        .map_err(|_| "the page went away")
+}
+
+/// Whether a page's message closes the socket; other messages are ignored
+/// on a feed.
+fn closes(incoming: &Option<Result<WsMessage, axum::Error>>) -> bool {
+    matches!(
+        incoming,
+        None | Some(Err(_)) | Some(Ok(WsMessage::Close(_)))
+    )
+}
+
+/// A page watching a run: the run, then at most one batch of news per
+/// frame interval. A slow page only falls behind: it is sent the latest
+/// frame when it is ready, never the ones it missed.
+async fn follow(mut socket: WebSocket, feed: Arc<Feed>) -> Gone {
+    let _page = feed.open_page();
+    let mut news = feed.subscribe();
+    let mut cursor = Cursor::default();
+    let result: Result<(), Gone> = async {
+        send(&mut socket, feed.run_message()).await?;
+        loop {
+            let unsent = feed.unsent(&mut cursor);
+            if !unsent.columns.is_empty() {
+                let columns = Message::Columns {
+                    columns: &unsent.columns,
+                };
+                send(&mut socket, columns.to_text()).await?;
+            }
+            if let Some(frame) = &unsent.frame {
+                send(&mut socket, Message::Frame(frame).to_text()).await?;
+            }
+            if let Some(end) = &unsent.end {
+                let (how, message) = match end {
+                    End::Stopped => ("stopped", None),
+                    End::Failed(why) => ("failed", Some(why.as_str())),
+                };
+                send(&mut socket, Message::End { how, message }.to_text()).await?;
+            }
+            let next = Instant::now() + FRAME_INTERVAL;
+            tokio::select! {
+                changed = news.changed() => if changed.is_err() {
+                    return Err("the run's feed closed");
+                },
+                incoming = socket.recv() => if closes(&incoming) {
+                    return Err("the page closed");
+                },
+            }
+            tokio::time::sleep_until(next).await;
+        }
+    }
+    .await;
+    result.err().unwrap_or("done")
+}
+
+/// A page playing a recording: the run and its whole history, then the
+/// frame on screen whenever it changes, at most once per frame interval.
+async fn play(mut socket: WebSocket, recording: Arc<Recording>) -> Gone {
+    let mut player = Player::new(&recording);
+    let result: Result<(), Gone> = async {
+        for text in recording.opening() {
+            send(&mut socket, text).await?;
+        }
+        let mut ticks = tokio::time::interval(FRAME_INTERVAL);
+        ticks.set_missed_tick_behavior(MissedTickBehavior::Skip);
+        let mut last = Instant::now();
+        let mut shown: Option<(u64, bool, u64)> = None;
+        loop {
+            let now_showing = (player.step(), player.playing, player.speed.to_bits());
+            if shown != Some(now_showing) {
+                shown = Some(now_showing);
+                let frame = recording.frame(player.step());
+                send(&mut socket, Message::Frame(&frame).to_text()).await?;
+                let playback = Message::Playback {
+                    playing: player.playing,
+                    speed: player.speed,
+                };
+                send(&mut socket, playback.to_text()).await?;
+            }
+            tokio::select! {
+                at = ticks.tick() => {
+                    player.advance(at.duration_since(last).as_secs_f64());
+                    last = at;
+                }
+                incoming = socket.recv() => match incoming {
+                    Some(Ok(WsMessage::Text(text))) => match Request::parse(&text) {
+                        Ok(request) => player.obey(request),
+                        Err(why) => {
+                            let refused = Message::Refused { message: &why };
+                            send(&mut socket, refused.to_text()).await?;
+                        }
+                    },
+                    incoming if closes(&incoming) => return Err("the page closed"),
+                    _ => {}
+                },
+            }
+        }
+    }
+    .await;
+    result.err().unwrap_or("done")
+}
