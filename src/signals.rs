@@ -63,7 +63,7 @@ async fn listen(ready: std::sync::mpsc::Sender<anyhow::Result<()>>) {
         }
     };
     let _ = ready.send(Ok(()));
-    let mut first: Option<std::time::Instant> = None;
+    let mut first: Option<(std::time::Instant, i32)> = None;
     loop {
         let number = tokio::select! {
             Some(()) = interrupt.recv() => 2,
@@ -71,16 +71,16 @@ async fn listen(ready: std::sync::mpsc::Sender<anyhow::Result<()>>) {
             Some(()) = hangup.recv() => 1,
             else => return,
         };
-        if let Some(first) = first {
+        if let Some((at, first)) = first {
             // `timeout` and terminals signal the process and its group: a
             // copy within a moment is the same request.
-            if first.elapsed() > std::time::Duration::from_secs(1) {
+            if at.elapsed() > std::time::Duration::from_secs(1) {
                 eprintln!("{}: stopping at once", name(number));
-                std::process::exit(128 + CAUGHT.load(Ordering::SeqCst));
+                std::process::exit(128 + first);
             }
             continue;
         }
-        first = Some(std::time::Instant::now());
+        first = Some((std::time::Instant::now(), number));
         CAUGHT.store(number, Ordering::SeqCst);
         eprintln!("{}: stopping cleanly (again to stop at once)", name(number));
         if let Some(news) = NEWS.get() {

@@ -298,7 +298,13 @@ fn a_recording_plays_and_seeks_in_the_browser() {
     let lines = stderr_lines(&mut view);
     let url = url(&lines);
     let screenshot = dir.path().join("recording.png");
-    let seen = drive(&["recording", &url, screenshot.to_str().unwrap(), "123.4"]);
+    let seen = drive(&[
+        "recording",
+        &url,
+        screenshot.to_str().unwrap(),
+        "123.4",
+        "300",
+    ]);
     assert_eq!(seen["first"]["vehicles"], VEHICLES, "{seen}");
     assert_eq!(
         seen["first"]["step"], 0,
@@ -311,6 +317,12 @@ fn a_recording_plays_and_seeks_in_the_browser() {
     // A second at 10x: about 10 s further (100 steps), less the page's lag.
     let played = seen["played"]["step"].as_u64().unwrap();
     assert!((1234 + 50..=1234 + 130).contains(&played), "{seen}");
+    // At the last step the page shows the run's own summary figures.
+    assert_eq!(seen["ended"]["step"], 3000, "{seen}");
+    let analyzed = common::json(&platoon(&["analyze", recording, "--json"]));
+    let mean_speed = analyzed["mean_speed"].as_f64().unwrap();
+    let expected = format!("{mean_speed:.2} m/s ({:.1} km/h)", mean_speed * 3.6);
+    assert_eq!(seen["ended"]["figures"], expected, "{seen}");
     assert_eq!(seen["errors"], serde_json::json!([]), "{seen}");
     assert_ring_drawn(&screenshot);
     interrupt(view);
@@ -352,8 +364,27 @@ fn a_taken_port_and_bad_arguments_are_bad_input() {
         &platoon(&["view", recording, "--run", "x"]),
         "a recording or --run, not both",
     );
-    let truncated = dir.path().join("cut.mcap");
+    assert_bad_input(
+        &platoon(&["view", "--run", "x", "--name", "a/b"]),
+        "--name `a/b` is invalid",
+    );
     let bytes = std::fs::read(recording).unwrap();
-    std::fs::write(&truncated, &bytes[..40]).unwrap();
-    assert_bad_input(&platoon(&["view", truncated.to_str().unwrap()]), "cut.mcap");
+    let damaged = dir.path().join("cut-in-header.mcap");
+    std::fs::write(&damaged, &bytes[..40]).unwrap();
+    assert_bad_input(
+        &platoon(&["view", damaged.to_str().unwrap()]),
+        "cut-in-header.mcap",
+    );
+    // Cut in the middle: shown up to its last complete step, with a warning.
+    let truncated = dir.path().join("cut.mcap");
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let mut view = spawn_platoon(&["view", truncated.to_str().unwrap()]);
+    let lines = stderr_lines(&mut view);
+    let warning = wait_for(&lines, "warning:", Duration::from_secs(30));
+    assert!(
+        warning.contains("truncated") && warning.contains("complete steps"),
+        "{warning}"
+    );
+    url(&lines);
+    interrupt(view);
 }

@@ -151,22 +151,29 @@ pub async fn run(
 /// its Hellos and errors would reach the other run's nodes). Called before
 /// the run's own nodes start, so that none of them meets the other clock.
 pub async fn refuse_a_second_clock(session: &Session, run: &str) -> anyhow::Result<()> {
+    if has_a_clock(session, run).await? {
+        bail!(
+            "run {run} already has a clock on this network (its token {} is live): \
+             choose another --run",
+            topics::alive(run, "clock")
+        );
+    }
+    Ok(())
+}
+
+/// Whether a clock's token for `run` is live on the network (asked for
+/// half a second).
+pub async fn has_a_clock(session: &Session, run: &str) -> anyhow::Result<bool> {
     let replies = session
         .liveliness()
         .get(topics::alive(run, "clock"))
         .timeout(Duration::from_millis(500))
         .await
         .map_err(zerr)?;
-    if let Ok(reply) = replies.recv_async().await {
-        if reply.result().is_ok() {
-            bail!(
-                "run {run} already has a clock on this network (its token {} is live): \
-                 choose another --run",
-                topics::alive(run, "clock")
-            );
-        }
-    }
-    Ok(())
+    Ok(replies
+        .recv_async()
+        .await
+        .is_ok_and(|reply| reply.result().is_ok()))
 }
 
 /// The clock's subscriptions: every vehicle's state, the ready answers,

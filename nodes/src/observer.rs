@@ -40,8 +40,9 @@ enum Event {
 }
 
 /// Watches run `spec` on `session` as observer `name`, telling `each` every
-/// complete step, until the run stops (Ok(Stopped)), fails or its clock
-/// leaves (Ok(Aborted)).
+/// complete step, until the run stops (Ok(Stopped), even if its last states
+/// did not come within a second of Stop), fails or its clock leaves, or has
+/// no clock when the watch begins (Ok(Aborted)).
 pub async fn watch(
     session: &Session,
     spec: &RunSpec,
@@ -94,6 +95,13 @@ pub async fn watch(
         .await?
     };
     drop(events);
+    // A clock that left before the watch on its token began is never
+    // heard leaving: ask.
+    if !crate::clock::has_a_clock(session, run).await? {
+        return Ok(Ended::Aborted(format!(
+            "run {run} has no clock on the bus (it is over, or not started)"
+        )));
+    }
     let _token = session
         .liveliness()
         .declare_token(topics::alive(run, &format!("{OBSERVER}{name}")))
@@ -146,11 +154,15 @@ pub async fn watch(
             break;
         }
     }
-    Ok(match ended {
-        Some(Ended::Stopped) if !gather.seen_last() => Ended::Aborted(format!(
-            "the run stopped, but the observer saw its steps only up to {}",
+    if ended == Some(Ended::Stopped) && !gather.seen_last() {
+        // The run is complete; only its last states did not come in time
+        // (a launcher that waits for no observer may close first).
+        tracing::warn!(
+            "{node}: the run stopped; the last step seen was {}",
             gather.last_seen().map_or("none".into(), |k| k.to_string())
-        )),
+        );
+    }
+    Ok(match ended {
         Some(end) => end,
         None if gather.seen_last() => Ended::Stopped,
         None => Ended::Aborted("the clock left the run".into()),

@@ -237,10 +237,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     let (mut sampler, page) = match view {
         Some(bound) => {
             let (feed, sampler) = Feed::new(&spec, Origin::Live);
-            let server = runtime.spawn(platoon_view::serve(
-                bound,
-                platoon_view::Source::Feed(feed.clone()),
-            ));
+            let server = super::view::serve(bound, platoon_view::Source::Feed(feed.clone()))?;
             (Some(sampler), Some((feed, server)))
         }
         None => (None, None),

@@ -5,12 +5,13 @@ use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
 
+use platoon_messages::topics;
 use platoon_nodes::observer;
 use platoon_nodes::Ended;
 use platoon_view::feed::{End, Feed};
 use platoon_view::picture::Origin;
 use platoon_view::recording::Recording;
-use platoon_view::{Bound, Source};
+use platoon_view::{Bound, Server, Source};
 
 use super::bus::BusArgs;
 
@@ -46,12 +47,19 @@ pub struct Args {
 /// The default address of the view: a free port on the loopback interface.
 pub const DEFAULT_ADDRESS: &str = "127.0.0.1:0";
 
-/// Takes the view's address (exit 2 when taken) and says where the page is.
+/// Takes the view's address before anything else starts (exit 2 when
+/// taken).
 pub fn bind(flag: &str, address: SocketAddr) -> anyhow::Result<Bound> {
-    let bound = platoon_view::bind(address)
-        .map_err(|e| crate::bad_input(format!("{flag} {address}: {e}")))?;
-    eprintln!("view: {}", bound.url);
-    Ok(bound)
+    platoon_view::bind(address).map_err(|e| crate::bad_input(format!("{flag} {address}: {e}")))
+}
+
+/// Serves the page on its own thread and says where it is, once it can be
+/// opened.
+pub fn serve(bound: Bound, source: Source) -> anyhow::Result<Server> {
+    let url = bound.url.clone();
+    let server = Server::spawn(bound, source)?;
+    eprintln!("view: {url}");
+    Ok(server)
 }
 
 fn address(text: Option<&String>) -> anyhow::Result<SocketAddr> {
@@ -82,6 +90,13 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             ))
         }
     };
+    if !topics::is_valid_run_id(&args.name) {
+        return Err(crate::bad_input(format!(
+            "--name `{}` is invalid: expected letters, digits, '-', '_' or '.'",
+            args.name
+        )));
+    }
+    let bound = bind("view", address)?;
     let recording = recording
         .map(|path| Recording::open(&path).map(Arc::new))
         .transpose()?;
@@ -93,7 +108,6 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             );
         }
     }
-    let bound = bind("view", address)?;
     crate::signals::install()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -101,7 +115,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     runtime.block_on(async {
         match recording {
             Some(recording) => {
-                let server = tokio::spawn(platoon_view::serve(bound, Source::Recording(recording)));
+                let server = serve(bound, Source::Recording(recording))?;
                 linger(server, "the page plays the recording").await
             }
             None => watch(&args, bound).await,
@@ -115,7 +129,7 @@ async fn watch(args: &Args, bound: Bound) -> anyhow::Result<()> {
     let (session, spec) =
         super::node::join(run, args.mode.clone(), args.patience, &args.bus, false).await?;
     let (feed, mut sampler) = Feed::new(&spec, Origin::Bus);
-    let server = tokio::spawn(platoon_view::serve(bound, Source::Feed(feed.clone())));
+    let server = serve(bound, Source::Feed(feed.clone()))?;
     if args.wait {
         eprintln!("view: waiting for a page to open");
         tokio::select! {
@@ -136,14 +150,21 @@ async fn watch(args: &Args, bound: Bound) -> anyhow::Result<()> {
     let _ = session.close().await;
     let ended = watched?;
     end_feed(&feed, &ended);
-    match ended {
-        Ended::Stopped => eprintln!("view: run {run} is complete"),
-        Ended::Aborted(why) => eprintln!("view: run {run} ended early: {why}"),
+    let result = match ended {
+        Ended::Stopped => {
+            eprintln!("view: run {run} is complete");
+            Ok(())
+        }
+        Ended::Aborted(why) => {
+            eprintln!("view: run {run} ended early: {why}");
+            Err(anyhow::anyhow!("run {run} ended early: {why}"))
+        }
+    };
+    if crate::signals::caught().is_none() {
+        linger(server, "the page shows the run's end").await?;
     }
-    if crate::signals::caught().is_some() {
-        return Ok(());
-    }
-    linger(server, "the page shows the run's end").await
+    // As the launcher's: the exit code is the run's.
+    result
 }
 
 /// Tells the pages how the run ended.
@@ -154,15 +175,12 @@ pub fn end_feed(feed: &Feed, ended: &Ended) {
     });
 }
 
-/// Keeps the page up until a signal (a clean end: exit 0), or until the
-/// server fails.
-pub async fn linger(
-    server: tokio::task::JoinHandle<std::io::Result<()>>,
-    what: &str,
-) -> anyhow::Result<()> {
+/// Keeps the page up until a signal, which then only ends the view (the
+/// command exits as it would have), or until the server fails.
+pub async fn linger(server: Server, what: &str) -> anyhow::Result<()> {
     eprintln!("view: {what}; Ctrl-C to quit");
     tokio::select! {
-        served = server => served?.map_err(|e| anyhow::anyhow!("the view's server: {e}")),
+        e = server.failed() => Err(anyhow::anyhow!("the view's server failed: {e}")),
         _ = crate::signals::stopped() => {
             crate::signals::forget();
             Ok(())

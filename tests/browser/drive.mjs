@@ -2,15 +2,16 @@
 // page for tests/view.rs, and prints what it saw as one JSON line.
 //
 //   node drive.mjs live URL SCREENSHOT.png
-//   node drive.mjs recording URL SCREENSHOT.png SEEK_SECONDS
+//   node drive.mjs recording URL SCREENSHOT.png SEEK_SECONDS END_SECONDS
 //
 // `live`: waits for the page to know the run and draw a frame, reads the
 // step counter twice a second apart, takes a screenshot of the ring, and
 // closes the browser (mid-run). `recording`: seeks to SEEK_SECONDS and
-// reads the step shown, then plays at 10x for a second and reads it again.
+// reads the step shown, plays at 10x for a second and reads it again, then
+// seeks to END_SECONDS (the last step) and reads the figures there.
 import { chromium } from "playwright-core";
 
-const [mode, url, screenshot, seek] = process.argv.slice(2);
+const [mode, url, screenshot, seek, end] = process.argv.slice(2);
 const browser = await chromium.launch({
   executablePath: process.env.CHROMIUM || "/usr/bin/chromium",
   args: [
@@ -48,18 +49,22 @@ try {
     await page.waitForTimeout(1000);
     result.second = await read();
   } else {
-    await page.fill("#seek-to", seek);
-    await page.dispatchEvent("#seek-to", "change");
-    const wanted = Number(seek);
-    await page.waitForFunction((t) => Math.abs(Number(document.body.dataset.t) - t) < 1e-6, wanted, {
-      timeout: 10000,
-    });
-    result.sought = await read();
+    const goTo = async (seconds) => {
+      await page.fill("#seek-to", seconds);
+      await page.dispatchEvent("#seek-to", "change");
+      await page.waitForFunction((t) => Math.abs(Number(document.body.dataset.t) - t) < 1e-6, Number(seconds), {
+        timeout: 10000,
+      });
+      return read();
+    };
+    result.sought = await goTo(seek);
     await page.selectOption("#speed", "10");
     await page.click("#play");
     await page.waitForTimeout(1000);
     result.played = await read();
     await page.click("#play");
+    await page.waitForFunction(() => document.getElementById("play").textContent === "Play");
+    result.ended = await goTo(end);
   }
   // A frame drawn after the last read, for the screenshot.
   await page.waitForTimeout(100);

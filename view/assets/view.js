@@ -133,7 +133,7 @@ function render() {
   const frame = view.frame;
   if (frame) {
     showStatus(frame);
-    showFigures(frame.figures, frame.t);
+    showFigures(frame.figures, frame.t, frame.since);
   }
   drawRing();
   drawTimespace();
@@ -150,7 +150,9 @@ function showStatus(frame) {
   if (view.origin === "recording" && !view.dragging) $("seek").value = String(frame.t);
 }
 
-function showFigures(f, t) {
+function showFigures(f, t, since) {
+  $("figures-title").textContent =
+    since > 0 ? `Summary since ${(since * view.spec.dt).toFixed(1)} s (the view joined the run then)` : "Summary so far";
   const warmup = view.spec.scenario.warmup;
   const waiting = t <= warmup ? `warm-up until ${warmup} s` : "–";
   const perKm = (value, digits) => (value == null ? waiting : `${value.toPrecision(digits)} g/km`);
@@ -405,6 +407,9 @@ $("seek").addEventListener("input", () => {
   request({ seek: Number($("seek").value) });
 });
 $("seek").addEventListener("change", () => (view.dragging = false));
-$("seek-to").addEventListener("change", () => request({ seek: Number($("seek-to").value) }));
+$("seek-to").addEventListener("change", () => {
+  const value = $("seek-to").value.trim();
+  if (value !== "" && Number.isFinite(Number(value))) request({ seek: Number(value) });
+});
 
 connect();

@@ -1,8 +1,10 @@
 //! A run as it goes: the [`Sampler`] hears every step (from the clock of
 //! `launch --view`, or from the bus) and, at display rate only, leaves the
 //! latest [`Frame`] in the [`Feed`]; each page's socket takes what is there
-//! when it is ready. Nothing here ever waits for a page, so a slow or
-//! vanished browser cannot hold the run back.
+//! when it is ready. The sampler never waits for a page: the lock it shares
+//! with the sockets guards only pointers (a page copies the frame and the
+//! columns it lacks as `Arc`s), so a slow or vanished browser cannot hold
+//! the run back.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -56,7 +58,7 @@ impl Drop for Page {
 #[derive(Debug, Default)]
 struct Latest {
     frame: Option<Arc<Frame>>,
-    columns: Vec<Column>,
+    columns: Vec<Arc<Column>>,
     end: Option<End>,
 }
 
@@ -66,7 +68,7 @@ pub struct Unsent {
     /// The new frame, if there is one.
     pub frame: Option<Arc<Frame>>,
     /// The new history columns.
-    pub columns: Vec<Column>,
+    pub columns: Vec<Arc<Column>>,
     /// The end, once the run is over.
     pub end: Option<End>,
 }
@@ -96,7 +98,8 @@ impl Feed {
             ring: spec.roster.ring(),
             dt: spec.scenario.dt,
             last_step: spec.scenario.steps(),
-            history,
+            every: history.every,
+            since: None,
             shown: None,
         };
         (feed, sampler)
@@ -164,16 +167,18 @@ impl Feed {
 }
 
 /// Hears every finished step and keeps the feed at display rate: a
-/// history column every `every` steps, a frame when [`FRAME_INTERVAL`]
-/// has passed since the last (and at the last step). Costs a clock read
-/// per step otherwise.
+/// history column every `every` steps and at the last, a frame when
+/// [`FRAME_INTERVAL`] has passed since the last (and at the last step).
+/// Costs a clock read per step otherwise.
 #[derive(Debug)]
 pub struct Sampler {
     feed: Arc<Feed>,
     ring: Ring,
     dt: f64,
     last_step: u64,
-    history: History,
+    every: u64,
+    /// The first step heard (a bus view may join a run under way).
+    since: Option<u64>,
     /// When the last frame was made, and its step.
     shown: Option<(Instant, u64)>,
 }
@@ -182,14 +187,14 @@ impl Sampler {
     /// Step k is complete: every vehicle's state and the metrics so far.
     pub fn step(&mut self, step: u64, states: &[Kinematics], metrics: &Metrics) {
         let t = step as f64 * self.dt;
-        let column = self
-            .history
-            .wants(step)
-            .then(|| Column::new(self.ring, step, t, states));
+        let since = *self.since.get_or_insert(step);
+        let last = step == self.last_step;
+        let column = (step.is_multiple_of(self.every) || last)
+            .then(|| Arc::new(Column::new(self.ring, step, t, states)));
         let now = Instant::now();
         let due = match self.shown {
             None => true,
-            Some((at, _)) => now.duration_since(at) >= FRAME_INTERVAL || step == self.last_step,
+            Some((at, _)) => now.duration_since(at) >= FRAME_INTERVAL || last,
         };
         if column.is_none() && !due {
             return;
@@ -200,12 +205,13 @@ impl Sampler {
                 (step - shown) as f64 / now.duration_since(at).as_secs_f64().max(1e-9)
             });
             let column = match &column {
-                Some(column) => column.clone(),
+                Some(column) => Column::clone(column),
                 None => Column::new(self.ring, step, t, states),
             };
             latest.frame = Some(Arc::new(Frame {
                 column,
                 figures: metrics.total().figures(),
+                since,
                 rate,
             }));
             self.shown = Some((now, step));

@@ -19,4 +19,4 @@ pub mod picture;
 pub mod recording;
 mod server;
 
-pub use server::{bind, serve, Bound, Source, ViewError};
+pub use server::{bind, serve, Bound, Server, Source, ViewError};

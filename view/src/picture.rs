@@ -60,9 +60,13 @@ pub struct Frame {
     /// The vehicles.
     #[serde(flatten)]
     pub column: Column,
-    /// The summary's figures up to this step (for a recording: up to the
-    /// last history column at or before it).
+    /// The summary's figures from step `since` up to this step (for a
+    /// recording: up to the last history column at or before it, and the
+    /// whole run's at its last step).
     pub figures: Figures,
+    /// The first step the figures count: 0, but for a bus view that joined
+    /// a run under way.
+    pub since: u64,
     /// Steps per second of the run (live and bus), over the last frames.
     pub rate: Option<f64>,
 }
@@ -84,7 +88,7 @@ pub enum Message<'a> {
     /// History columns, in step order, after those sent before.
     Columns {
         /// The columns.
-        columns: &'a [Column],
+        columns: Vec<&'a Column>,
     },
     /// The moment to draw.
     Frame(&'a Frame),
@@ -100,9 +104,9 @@ pub enum Message<'a> {
         /// Why.
         message: &'a str,
     },
-    /// The run is over (live and bus): how, and its summary if it finished.
+    /// The run is over (live and bus): how.
     End {
-        /// `stopped`, `failed` or `left` (the source went away).
+        /// `stopped` or `failed`.
         how: &'a str,
         /// Why, for a failed run.
         message: Option<&'a str>,
@@ -116,10 +120,10 @@ impl Message<'_> {
     }
 }
 
-/// The time-space history of a run: one [`Column`] every `every` steps,
-/// with `every` chosen so that the whole run holds about
-/// [`History::POINTS`] vehicle-columns (at least 100 columns, at most
-/// 2 000), whatever N and K.
+/// The time-space history of a run: one [`Column`] every `every` steps
+/// (and one at the last step), with `every` chosen so that the whole run
+/// holds at most about [`History::POINTS`] vehicle-columns, and between
+/// 100 and 2 000 columns, whatever N and K.
 #[derive(Debug, Clone)]
 pub struct History {
     /// Steps between two columns.
@@ -129,7 +133,8 @@ pub struct History {
 }
 
 impl History {
-    /// Vehicle-columns of a whole run: a few megabytes of JSON.
+    /// Vehicle-columns of a whole run, for N of 500 and more (fewer
+    /// vehicles get 2 000 columns): about 25 MB of JSON for a late page.
     pub const POINTS: u64 = 1_000_000;
 
     /// An empty history for a run of `steps` steps of `vehicles` vehicles.
@@ -195,7 +200,7 @@ mod tests {
             gap: vec![3.25],
         };
         let text = Message::Columns {
-            columns: std::slice::from_ref(&column),
+            columns: vec![&column],
         }
         .to_text();
         assert_eq!(

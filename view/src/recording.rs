@@ -66,7 +66,7 @@ impl Recording {
                 detail: "no complete step to show".into(),
             });
         }
-        Ok(Recording {
+        let mut recording = Recording {
             spec_json: spec.to_json(),
             spec,
             ring,
@@ -75,7 +75,15 @@ impl Recording {
             values,
             history,
             figures,
-        })
+        };
+        // The last step has a column too, with the whole run's figures.
+        let last = recording.last_step();
+        if !recording.history.wants(last) {
+            let column = recording.column(last);
+            recording.history.columns.push(column);
+            recording.figures.push(metrics.total().figures());
+        }
+        Ok(recording)
     }
 
     /// The first messages to a page: the run, then the whole history.
@@ -88,29 +96,38 @@ impl Recording {
             }
             .to_text(),
             Message::Columns {
-                columns: &self.history.columns,
+                columns: self.history.columns.iter().collect(),
             }
             .to_text(),
         ]
     }
 
-    /// The frame of step k (clamped to the steps read).
-    pub fn frame(&self, step: u64) -> Frame {
-        let step = step.min(self.steps - 1);
+    /// The column of step k (of the steps read).
+    fn column(&self, step: u64) -> Column {
         let n = self.ring.vehicles as usize;
         let row = &self.values[step as usize * n..(step as usize + 1) * n];
-        let column = Column {
+        Column {
             step,
             t: self.spec.scenario.time(step),
             x: row.iter().map(|value| value[0]).collect(),
             v: row.iter().map(|value| value[1]).collect(),
             gap: row.iter().map(|value| value[2]).collect(),
+        }
+    }
+
+    /// The frame of step k (clamped to the steps read).
+    pub fn frame(&self, step: u64) -> Frame {
+        let step = step.min(self.last_step());
+        // The figures of the last history column at or before step k; the
+        // last step's are the whole run's.
+        let at = match step == self.last_step() {
+            true => self.figures.len() - 1,
+            false => (step / self.history.every) as usize,
         };
-        // The figures of the last history column at or before step k.
-        let at = (step / self.history.every) as usize;
         Frame {
-            column,
-            figures: self.figures[at.min(self.figures.len() - 1)],
+            column: self.column(step),
+            figures: self.figures[at],
+            since: 0,
             rate: None,
         }
     }

@@ -27,6 +27,9 @@ pub enum Source {
 /// A view that cannot start.
 #[derive(Debug, thiserror::Error)]
 pub enum ViewError {
+    /// The view's thread cannot start.
+    #[error("cannot start the view's thread: {0}")]
+    Thread(std::io::Error),
     /// The address is taken or not this host's.
     #[error("cannot serve the view on {address}: {reason}")]
     Bind {
@@ -57,8 +60,45 @@ pub fn bind(address: SocketAddr) -> Result<Bound, ViewError> {
     bound().map_err(|reason| ViewError::Bind { address, reason })
 }
 
-/// Serves the page for `source` on `bound` until the task is dropped (the
-/// pages' sockets with it: a page keeps what it was sent).
+/// The view's server, on a thread of its own with a one-thread runtime:
+/// the pages' work (JSON, sockets) never runs on the run's runtime, whose
+/// threads step the vehicles in `tasks`. It serves until the process ends.
+#[derive(Debug)]
+pub struct Server {
+    failed: tokio::sync::oneshot::Receiver<std::io::Error>,
+}
+
+impl Server {
+    /// Starts serving the page for `source` on `bound`.
+    pub fn spawn(bound: Bound, source: Source) -> Result<Server, ViewError> {
+        let (fail, failed) = tokio::sync::oneshot::channel();
+        std::thread::Builder::new()
+            .name("view".into())
+            .spawn(move || {
+                let served = tokio::runtime::Builder::new_current_thread()
+                    .enable_all()
+                    .build()
+                    .and_then(|runtime| runtime.block_on(serve(bound, source)));
+                if let Err(e) = served {
+                    let _ = fail.send(e);
+                }
+            })
+            .map_err(ViewError::Thread)?;
+        Ok(Server { failed })
+    }
+
+    /// Resolves if the server fails (it never ends otherwise).
+    pub async fn failed(self) -> std::io::Error {
+        match self.failed.await {
+            Ok(e) => e,
+            Err(_) => std::future::pending().await,
+        }
+    }
+}
+
+/// Serves the page for `source` on `bound` (inside a runtime) until the
+/// task is dropped, the pages' sockets with it: a page keeps what it was
+/// sent.
 pub async fn serve(bound: Bound, source: Source) -> std::io::Result<()> {
     let listener = tokio::net::TcpListener::from_std(bound.listener)?;
     let page = Router::new()
@@ -129,7 +169,7 @@ async fn follow(mut socket: WebSocket, feed: Arc<Feed>) -> Gone {
             let unsent = feed.unsent(&mut cursor);
             if !unsent.columns.is_empty() {
                 let columns = Message::Columns {
-                    columns: &unsent.columns,
+                    columns: unsent.columns.iter().map(|column| &**column).collect(),
                 };
                 send(&mut socket, columns.to_text()).await?;
             }
