@@ -319,6 +319,32 @@ pub async fn forward<E: Send + 'static>(
     .await
 }
 
+/// Subscribes to `key`, forwarding each payload decoded as a `T` through
+/// `event` (which hears the clock identity too, and may drop it), or, when
+/// it does not decode, `malformed(key, why)`.
+pub async fn forward_decoded<T, E>(
+    session: &Session,
+    key: String,
+    events: UnboundedSender<E>,
+    event: impl Fn(T, Option<ClockId>) -> Option<E> + Send + Sync + 'static,
+    malformed: fn(&str, String) -> E,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>>
+where
+    T: serde::de::DeserializeOwned,
+    E: Send + 'static,
+{
+    forward(
+        session,
+        key,
+        events,
+        move |key, payload, from| match platoon_messages::codec::decode::<T>(payload) {
+            Ok(message) => event(message, from),
+            Err(e) => Some(malformed(key, e.to_string())),
+        },
+    )
+    .await
+}
+
 /// Watches liveliness tokens under `key` and calls `departed` with the key
 /// of each token that disappears (a node that left or died).
 pub(crate) async fn on_departure(

@@ -19,7 +19,7 @@ use tokio::sync::mpsc;
 use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
-use crate::bus::{forward, lockstep_publisher, on_presence, zerr};
+use crate::bus::{forward, forward_decoded, lockstep_publisher, on_presence, zerr};
 use crate::{vehicle_node, ClockId, Malformed, RECORDER_NODE};
 
 /// How patient the clock is.
@@ -185,34 +185,24 @@ async fn listen(
     id: ClockId,
     events: mpsc::UnboundedSender<Event>,
 ) -> anyhow::Result<[zenoh::pubsub::Subscriber<()>; 4]> {
-    let states = forward(
+    let malformed = |key: &str, what: String| Event::Malformed {
+        key: key.to_string(),
+        what,
+    };
+    let states = forward_decoded(
         session,
         topics::all_vehicle_states(run),
         events.clone(),
-        |key, payload, _| {
-            Some(match codec::decode::<VehicleState>(payload) {
-                Ok(state) => Event::State(state),
-                Err(e) => Event::Malformed {
-                    key: key.to_string(),
-                    what: e.to_string(),
-                },
-            })
-        },
+        |state, _| Some(Event::State(state)),
+        malformed,
     )
     .await?;
-    let ready = forward(
+    let ready = forward_decoded(
         session,
         topics::ready(run),
         events.clone(),
-        |key, payload, _| {
-            Some(match codec::decode::<Ready>(payload) {
-                Ok(ready) => Event::Ready(ready.node),
-                Err(e) => Event::Malformed {
-                    key: key.to_string(),
-                    what: e.to_string(),
-                },
-            })
-        },
+        |ready: Ready, _| Some(Event::Ready(ready.node)),
+        malformed,
     )
     .await?;
     // Its own Hello, Start and Stop come back here too: only an Error

@@ -11,14 +11,14 @@
 use std::collections::BTreeMap;
 use std::time::Duration;
 
-use platoon_messages::{codec, topics, Control, Tick, VehicleState};
+use platoon_messages::{topics, Control, Tick, VehicleState};
 use platoon_model::metrics::Metrics;
 use platoon_model::run::RunSpec;
 use platoon_model::Kinematics;
 use tokio::sync::mpsc;
 use zenoh::Session;
 
-use crate::bus::{forward, on_departure, zerr};
+use crate::bus::{forward_decoded, on_departure, zerr};
 use crate::clock::{Finished, OBSERVER};
 use crate::{ClockId, Ended, Follow, Malformed};
 
@@ -51,40 +51,29 @@ pub async fn watch(
 ) -> anyhow::Result<Ended> {
     let run = spec.run.as_str();
     let (events, mut inbox) = mpsc::unbounded_channel();
-    let _states = forward(
+    let malformed = |key: &str, why: String| Event::Malformed(key.into(), why);
+    let _states = forward_decoded(
         session,
         topics::all_vehicle_states(run),
         events.clone(),
-        |key, payload, _| {
-            Some(match codec::decode::<VehicleState>(payload) {
-                Ok(state) => Event::State(state),
-                Err(e) => Event::Malformed(key.into(), e.to_string()),
-            })
-        },
+        |state, _| Some(Event::State(state)),
+        malformed,
     )
     .await?;
-    let _ticks = forward(
+    let _ticks = forward_decoded(
         session,
         topics::clock(run),
         events.clone(),
-        |key, payload, from| {
-            Some(match codec::decode::<Tick>(payload) {
-                Ok(_) => Event::Tick(from),
-                Err(e) => Event::Malformed(key.into(), e.to_string()),
-            })
-        },
+        |_: Tick, from| Some(Event::Tick(from)),
+        malformed,
     )
     .await?;
-    let _control = forward(
+    let _control = forward_decoded(
         session,
         topics::control(run),
         events.clone(),
-        |key, payload, from| {
-            Some(match codec::decode::<Control>(payload) {
-                Ok(control) => Event::Control(control, from),
-                Err(e) => Event::Malformed(key.into(), e.to_string()),
-            })
-        },
+        |control, from| Some(Event::Control(control, from)),
+        malformed,
     )
     .await?;
     let _clock = {

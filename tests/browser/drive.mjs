@@ -30,16 +30,16 @@ try {
   const errors = [];
   page.on("pageerror", (error) => errors.push(String(error)));
   await page.goto(url);
-  await page.waitForFunction(() => document.body.dataset.vehicles && document.body.dataset.step, null, {
+  await page.waitForFunction(() => window.viewState && viewState.vehicles && viewState.step !== null, null, {
     timeout: 30000,
   });
   const read = () =>
     page.evaluate(() => ({
-      step: Number(document.body.dataset.step),
-      t: Number(document.body.dataset.t),
-      vehicles: Number(document.body.dataset.vehicles),
-      drawn: Number(document.getElementById("ring").dataset.drawn),
-      state: document.body.dataset.state,
+      step: viewState.step,
+      t: viewState.t,
+      vehicles: viewState.vehicles,
+      drawn: viewState.drawn,
+      state: viewState.state,
       shown: document.getElementById("step").textContent,
       figures: document.getElementById("mean-speed").textContent,
       rows: document.querySelectorAll("#roster tbody tr").length,
@@ -52,9 +52,11 @@ try {
     const goTo = async (seconds) => {
       await page.fill("#seek-to", seconds);
       await page.dispatchEvent("#seek-to", "change");
-      await page.waitForFunction((t) => Math.abs(Number(document.body.dataset.t) - t) < 1e-6, Number(seconds), {
+      await page.waitForFunction((t) => Math.abs(viewState.t - t) < 1e-6, Number(seconds), {
         timeout: 10000,
       });
+      // The page's text follows within a quarter of a second.
+      await page.waitForTimeout(400);
       return read();
     };
     result.sought = await goTo(seek);
@@ -63,7 +65,7 @@ try {
     await page.waitForTimeout(1000);
     result.played = await read();
     await page.click("#play");
-    await page.waitForFunction(() => document.getElementById("play").textContent === "Play");
+    await page.waitForFunction(() => viewState.playing === false);
     result.ended = await goTo(end);
   }
   // A frame drawn after the last read, for the screenshot.

@@ -14,14 +14,14 @@ const browser = await chromium.launch({
 try {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
   await page.goto(url);
-  await page.waitForFunction(() => document.body.dataset.frames > 0, null, { timeout: 60000 });
+  await page.waitForFunction(() => window.viewState && viewState.frames > 0, null, { timeout: 60000 });
   const started = Date.now();
-  await page.waitForFunction(() => document.body.dataset.state === "run complete", null, {
+  await page.waitForFunction(() => viewState.state === "run complete", null, {
     timeout: 600000,
     polling: 200,
   });
   const seconds = (Date.now() - started) / 1000;
-  const frames = await page.evaluate(() => Number(document.body.dataset.frames));
+  const frames = await page.evaluate(() => viewState.frames);
   console.log(JSON.stringify({ frames, seconds }));
 } finally {
   await browser.close();

@@ -3,7 +3,10 @@
 "use strict";
 
 const VEHICLE_LENGTH = 5; // m, as in the model
-const SPEED_SCALE = 30; // m/s: full shade on the ring, green in the diagram
+// The speed scale (full shade on the ring, green in the diagram): the
+// fastest speed seen, rounded up to 5 m/s; the diagram is redrawn when it
+// grows.
+const SCALE_STEP = 5; // m/s
 const ROLE_COLOURS = { HV: [0, 0], LV1: [38, 92], LV2: [0, 75], PV: [221, 83] };
 
 const view = {
@@ -20,7 +23,25 @@ const view = {
   dragging: false,
   drawnColumns: 0,
   frames: 0,
+  scale: SCALE_STEP,
+  slowAt: 0,
+  slowTimer: null,
+  ringAt: 0,
+  ringTimer: null,
+  plotted: null,
 };
+
+// What the page shows, for tests and tools (`window.viewState`): written
+// every frame, without touching the page.
+const viewState = { step: null, t: null, vehicles: null, frames: 0, state: "connecting" };
+window.viewState = viewState;
+
+// The slow parts of the page (text, the diagram, the vehicle's plot) are
+// redrawn at most this often; the ring at every frame. In a browser
+// without a GPU, drawing all of it 30 times a second took a core.
+const SLOW_MS = 250;
+// The ring: 20 frames a second at most.
+const RING_MS = 50;
 
 const $ = (id) => document.getElementById(id);
 
@@ -54,13 +75,15 @@ function receive(message) {
       break;
     case "frame":
       view.frame = message;
-      view.frames++;
-      document.body.dataset.frames = String(view.frames);
+      viewState.frames = ++view.frames;
+      viewState.step = message.step;
+      viewState.t = message.t;
       break;
     case "playback":
       view.playing = message.playing;
-      $("play").textContent = message.playing ? "Pause" : "Play";
-      $("speed").value = String(message.speed);
+      viewState.playing = message.playing;
+      setText("play", message.playing ? "Pause" : "Play");
+      if (Number($("speed").value) !== message.speed) $("speed").value = String(message.speed);
       break;
     case "refused":
       console.warn("the view refused a request:", message.message);
@@ -75,7 +98,13 @@ function receive(message) {
 
 function setState(text) {
   $("state").textContent = text;
-  document.body.dataset.state = text;
+  viewState.state = text;
+}
+
+// Sets an element's text only when it changes (each change costs a paint).
+function setText(id, text) {
+  const element = $(id);
+  if (element.textContent !== text) element.textContent = text;
 }
 
 // ---------------------------------------------------------------- set-up
@@ -86,7 +115,7 @@ function setUp() {
   $("run").textContent = spec.run;
   $("origin").textContent = { live: "live run", bus: "run on the bus", recording: "recording" }[view.origin];
   $("vehicles").textContent = String(n);
-  document.body.dataset.vehicles = String(n);
+  viewState.vehicles = n;
   $("vehicle").max = String(n - 1);
   setState(view.origin === "recording" ? "paused" : "running");
   if (view.origin === "recording") {
@@ -110,10 +139,12 @@ function setUp() {
     }
   }
   if (n > 2000) roster.insertRow().insertCell().textContent = `… and ${n - 2000} more`;
-  view.timespace = document.createElement("canvas");
-  view.timespace.width = $("timespace").width;
-  view.timespace.height = $("timespace").height;
+  view.pixels = null;
+  view.road = null;
   view.drawnColumns = 0;
+  view.scanned = 0;
+  view.redraw = true;
+  view.plotted = null;
   choose(0);
 }
 
@@ -126,55 +157,100 @@ function schedule() {
   }
 }
 
-function render() {
+function render(now) {
   view.pending = false;
   if (!view.spec) return;
-  drawNewColumns();
+  if (!(now - view.ringAt < RING_MS)) {
+    view.ringAt = now;
+    drawRing();
+    placeCursors();
+  } else if (view.ringTimer === null) {
+    view.ringTimer = setTimeout(() => {
+      view.ringTimer = null;
+      schedule();
+    }, RING_MS);
+  }
+  const wait = view.slowAt + SLOW_MS - now;
+  if (wait > 0) {
+    // The latest state is shown at the end of the wait.
+    if (view.slowTimer === null) {
+      view.slowTimer = setTimeout(() => {
+        view.slowTimer = null;
+        schedule();
+      }, wait);
+    }
+    return;
+  }
+  view.slowAt = now;
   const frame = view.frame;
   if (frame) {
     showStatus(frame);
     showFigures(frame.figures, frame.t, frame.since);
   }
-  drawRing();
-  drawTimespace();
-  drawVehicle();
+  rescale();
+  drawTimespace(drawNewColumns());
+  drawVehicle(now);
+  view.redraw = false;
 }
 
 function showStatus(frame) {
   const steps = view.spec.steps;
-  $("step").textContent = `${frame.step} / ${steps}`;
-  $("time").textContent = `${frame.t.toFixed(1)} s`;
-  $("rate").textContent = frame.rate == null ? "–" : Math.round(frame.rate).toLocaleString("en");
-  document.body.dataset.step = String(frame.step);
-  document.body.dataset.t = String(frame.t);
-  if (view.origin === "recording" && !view.dragging) $("seek").value = String(frame.t);
+  setText("step", `${frame.step} / ${steps}`);
+  setText("time", `${frame.t.toFixed(1)} s`);
+  setText("rate", frame.rate == null ? "–" : Math.round(frame.rate).toLocaleString("en"));
+  if (view.origin === "recording" && !view.dragging && Number($("seek").value) !== frame.t) {
+    $("seek").value = String(frame.t);
+  }
 }
 
 function showFigures(f, t, since) {
-  $("figures-title").textContent =
-    since > 0 ? `Summary since ${(since * view.spec.dt).toFixed(1)} s (the view joined the run then)` : "Summary so far";
+  setText(
+    "figures-title",
+    since > 0 ? `Summary since ${(since * view.spec.dt).toFixed(1)} s (the view joined the run then)` : "Summary so far",
+  );
   const warmup = view.spec.scenario.warmup;
   const waiting = t <= warmup ? `warm-up until ${warmup} s` : "–";
   const perKm = (value, digits) => (value == null ? waiting : `${value.toPrecision(digits)} g/km`);
-  $("mean-speed").textContent =
-    t <= warmup ? waiting : `${f.mean_speed.toFixed(2)} m/s (${(f.mean_speed * 3.6).toFixed(1)} km/h)`;
-  $("fuel").textContent = perKm(f.fuel_g_per_km, 4);
-  $("co2").textContent = perKm(f.co2_g_per_km, 4);
-  $("nox").textContent = perKm(f.nox_g_per_km, 3);
-  $("voc").textContent = perKm(f.voc_g_per_km, 3);
-  $("pm").textContent = perKm(f.pm_g_per_km, 3);
-  $("collisions").textContent = String(f.collisions);
-  $("min-gap").textContent = f.min_gap == null ? "–" : `${f.min_gap.toFixed(2)} m`;
+  setText(
+    "mean-speed",
+    t <= warmup ? waiting : `${f.mean_speed.toFixed(2)} m/s (${(f.mean_speed * 3.6).toFixed(1)} km/h)`,
+  );
+  setText("fuel", perKm(f.fuel_g_per_km, 4));
+  setText("co2", perKm(f.co2_g_per_km, 4));
+  setText("nox", perKm(f.nox_g_per_km, 3));
+  setText("voc", perKm(f.voc_g_per_km, 3));
+  setText("pm", perKm(f.pm_g_per_km, 3));
+  setText("collisions", String(f.collisions));
+  setText("min-gap", f.min_gap == null ? "–" : `${f.min_gap.toFixed(2)} m`);
+}
+
+// Grows the speed scale to the fastest speed seen; the diagram is then
+// drawn again in the new colours.
+function rescale() {
+  let fastest = 0;
+  for (let k = view.scanned || 0; k < view.columns.length; k++) {
+    for (const v of view.columns[k].v) fastest = Math.max(fastest, v);
+  }
+  view.scanned = view.columns.length;
+  if (view.frame) for (const v of view.frame.v) fastest = Math.max(fastest, v);
+  const scale = Math.max(SCALE_STEP, Math.ceil(fastest / SCALE_STEP) * SCALE_STEP);
+  if (scale > view.scale) {
+    view.scale = scale;
+    $("scale-max").textContent = String(scale);
+    view.redraw = true;
+    if (view.pixels) view.pixels.data.fill(255);
+    view.drawnColumns = 0;
+  }
 }
 
 function shade(role, v) {
   const [hue, saturation] = ROLE_COLOURS[role] || [0, 0];
-  const f = Math.min(1, Math.max(0, v / SPEED_SCALE));
+  const f = Math.min(1, Math.max(0, v / view.scale));
   return `hsl(${hue} ${saturation}% ${70 - 42 * f}%)`;
 }
 
 function speedColour(v) {
-  const f = Math.min(1, Math.max(0, v / SPEED_SCALE));
+  const f = Math.min(1, Math.max(0, v / view.scale));
   return `hsl(${Math.round(120 * f)} 85% 45%)`;
 }
 
@@ -189,13 +265,21 @@ function drawRing() {
   const { canvas, cx, cy, r } = ringGeometry();
   const ctx = canvas.getContext("2d");
   const length = view.spec.ring_length;
-  ctx.fillStyle = "#ffffff";
-  ctx.fillRect(0, 0, canvas.width, canvas.height);
-  ctx.strokeStyle = "#e5e7eb";
-  ctx.lineWidth = 20;
-  ctx.beginPath();
-  ctx.arc(cx, cy, r, 0, 2 * Math.PI);
-  ctx.stroke();
+  if (!view.road) {
+    // The empty road, drawn once.
+    view.road = document.createElement("canvas");
+    view.road.width = canvas.width;
+    view.road.height = canvas.height;
+    const road = view.road.getContext("2d");
+    road.fillStyle = "#ffffff";
+    road.fillRect(0, 0, canvas.width, canvas.height);
+    road.strokeStyle = "#e5e7eb";
+    road.lineWidth = 20;
+    road.beginPath();
+    road.arc(cx, cy, r, 0, 2 * Math.PI);
+    road.stroke();
+  }
+  ctx.drawImage(view.road, 0, 0);
   const frame = view.frame;
   let drawn = 0;
   if (frame) {
@@ -227,7 +311,7 @@ function drawRing() {
     const mean = frame.v.reduce((sum, v) => sum + v, 0) / frame.v.length;
     ctx.fillText(`${(mean * 3.6).toFixed(1)} km/h mean now · ${length} m ring`, cx, cy + 20);
   }
-  canvas.dataset.drawn = String(drawn);
+  viewState.drawn = drawn;
 }
 
 // The time-space diagram: plot area inside these margins.
@@ -242,21 +326,57 @@ function plotArea(canvas) {
   };
 }
 
+// hsl(hue, 85%, 45%) as [r, g, b].
+function rgb(hue) {
+  const l = 0.45;
+  const a = 0.85 * Math.min(l, 1 - l);
+  const channel = (n) => {
+    const k = (n + hue / 30) % 12;
+    return Math.round(255 * (l - a * Math.max(-1, Math.min(k - 3, 9 - k, 1))));
+  };
+  return [channel(0), channel(8), channel(4)];
+}
+
+// The diagram's colours, red (0) to green (the scale), in 121 steps.
+const PALETTE = Array.from({ length: 121 }, (_, hue) => rgb(hue));
+
+// Writes the columns not drawn yet into the diagram's pixels (no canvas
+// call: a column is a few pixel writes per vehicle); returns the range of
+// pixel columns written, if any.
 function drawNewColumns() {
-  const layer = view.timespace;
-  const ctx = layer.getContext("2d");
-  const area = plotArea(layer);
+  const canvas = $("timespace");
+  const area = plotArea(canvas);
+  if (!view.pixels) {
+    view.pixels = new ImageData(area.width, area.height);
+    view.pixels.data.fill(255);
+  }
+  const data = view.pixels.data;
   const duration = view.spec.scenario.duration;
   const length = view.spec.ring_length;
   const width = Math.max(1, Math.ceil((area.width * view.every * view.spec.dt) / duration));
+  let first = Infinity;
+  let last = -Infinity;
   for (; view.drawnColumns < view.columns.length; view.drawnColumns++) {
     const column = view.columns[view.drawnColumns];
-    const px = area.left + (area.width * column.t) / duration;
+    const x0 = Math.min(area.width - 1, Math.floor((area.width * column.t) / duration));
+    const x1 = Math.min(area.width, x0 + width);
+    first = Math.min(first, x0);
+    last = Math.max(last, x1);
     for (let i = 0; i < column.x.length; i++) {
-      ctx.fillStyle = speedColour(column.v[i]);
-      ctx.fillRect(px, area.top + area.height * (1 - column.x[i] / length) - 1, width, 2);
+      const f = Math.min(1, Math.max(0, column.v[i] / view.scale));
+      const [r, g, b] = PALETTE[Math.round(120 * f)];
+      const y0 = Math.floor(area.height * (1 - column.x[i] / length)) - 1;
+      for (let y = Math.max(0, y0); y < Math.min(area.height, y0 + 2); y++) {
+        for (let x = x0; x < x1; x++) {
+          const at = 4 * (y * area.width + x);
+          data[at] = r;
+          data[at + 1] = g;
+          data[at + 2] = b;
+        }
+      }
     }
   }
+  return first < last ? [first, last] : null;
 }
 
 function axes(ctx, area, xMax, xUnit, yMin, yMax, yUnit) {
@@ -278,38 +398,59 @@ function axes(ctx, area, xMax, xUnit, yMin, yMax, yUnit) {
   }
 }
 
-function cursor(ctx, area, t, duration) {
-  const x = area.left + (area.width * t) / duration;
-  ctx.strokeStyle = "#111827";
-  ctx.lineWidth = 1;
-  ctx.beginPath();
-  ctx.moveTo(x + 0.5, area.top);
-  ctx.lineTo(x + 0.5, area.top + area.height);
-  ctx.stroke();
+// The time cursors are elements over the canvases, moved every frame
+// without redrawing them.
+function placeCursors() {
+  if (!view.frame) return;
+  const duration = view.spec.scenario.duration;
+  for (const id of ["timespace", "vehicle-plot"]) {
+    const canvas = $(id);
+    const cursor = $(`${id}-cursor`);
+    const scale = canvas.clientWidth / canvas.width;
+    const x = MARGIN.left + ((canvas.width - MARGIN.left - MARGIN.right) * view.frame.t) / duration;
+    cursor.style.transform = `translateX(${(x * scale).toFixed(1)}px)`;
+    cursor.style.height = `${canvas.clientHeight}px`;
+    cursor.hidden = false;
+  }
 }
 
-function drawTimespace() {
+// Puts the diagram's new pixels on screen: only the columns written, or
+// everything (with the axes) after a new scale.
+function drawTimespace(written) {
   const canvas = $("timespace");
   const ctx = canvas.getContext("2d");
   const area = plotArea(canvas);
-  const duration = view.spec.scenario.duration;
-  ctx.fillStyle = "#ffffff";
-  ctx.fillRect(0, 0, canvas.width, canvas.height);
-  ctx.drawImage(view.timespace, 0, 0);
-  axes(ctx, area, duration, "s", 0, view.spec.ring_length, "m");
-  if (view.frame) cursor(ctx, area, view.frame.t, duration);
+  if (view.redraw) {
+    ctx.fillStyle = "#ffffff";
+    ctx.fillRect(0, 0, canvas.width, canvas.height);
+    ctx.putImageData(view.pixels, area.left, area.top);
+    axes(ctx, area, view.spec.scenario.duration, "s", 0, view.spec.ring_length, "m");
+  } else if (written) {
+    const [first, last] = written;
+    ctx.putImageData(view.pixels, area.left, area.top, first, 0, last - first, area.height);
+  }
 }
 
-function drawVehicle() {
+function drawVehicle(now) {
+  // Only when there is more to plot (at most once a second), or another
+  // vehicle.
+  const plotted = `${view.chosen} ${view.columns.length}`;
+  const chosen = view.plotted === null || !view.plotted.startsWith(`${view.chosen} `);
+  if (view.plotted === plotted || (!chosen && now - (view.plottedAt || 0) < 1000)) return;
+  view.plotted = plotted;
+  view.plottedAt = now;
   const canvas = $("vehicle-plot");
   const ctx = canvas.getContext("2d");
   ctx.fillStyle = "#ffffff";
   ctx.fillRect(0, 0, canvas.width, canvas.height);
   const i = view.chosen;
   const duration = view.spec.scenario.duration;
-  const points = view.columns.map((c) => [c.t, c.v[i], c.gap[i]]);
-  if (view.frame && view.origin !== "recording") {
-    points.push([view.frame.t, view.frame.v[i], view.frame.gap[i]]);
+  // At most a point per pixel.
+  const stride = Math.max(1, Math.floor(view.columns.length / (canvas.width - MARGIN.left)));
+  const points = [];
+  for (let k = 0; k < view.columns.length; k += stride) {
+    const c = view.columns[k];
+    points.push([c.t, c.v[i], c.gap[i]]);
   }
   const half = (canvas.height - 10) / 2;
   const panels = [
@@ -332,7 +473,6 @@ function drawVehicle() {
       else ctx.lineTo(x, y);
     });
     ctx.stroke();
-    if (view.frame) cursor(ctx, area, view.frame.t, duration);
   }
 }
 

@@ -102,12 +102,18 @@ impl Server {
 pub async fn serve(bound: Bound, source: Source) -> std::io::Result<()> {
     let listener = tokio::net::TcpListener::from_std(bound.listener)?;
     let page = Router::new()
-        .route("/", get(|| async { asset("text/html", INDEX) }))
+        .route(
+            "/",
+            get(|| async { asset("text/html", "index.html", INDEX) }),
+        )
         .route(
             "/view.js",
-            get(|| async { asset("text/javascript", SCRIPT) }),
+            get(|| async { asset("text/javascript", "view.js", SCRIPT) }),
         )
-        .route("/view.css", get(|| async { asset("text/css", STYLE) }))
+        .route(
+            "/view.css",
+            get(|| async { asset("text/css", "view.css", STYLE) }),
+        )
         .route("/ws", get(socket))
         .with_state(source);
     axum::serve(listener, page).await
@@ -117,7 +123,14 @@ const INDEX: &str = include_str!("../assets/index.html");
 const SCRIPT: &str = include_str!("../assets/view.js");
 const STYLE: &str = include_str!("../assets/view.css");
 
-fn asset(kind: &'static str, body: &'static str) -> impl IntoResponse {
+/// One of the page's files: the one compiled in, or, for work on the page
+/// without a rebuild, the file of that name in `PLATOON_VIEW_ASSETS`.
+fn asset(kind: &'static str, name: &str, compiled: &'static str) -> impl IntoResponse {
+    let body = match std::env::var_os("PLATOON_VIEW_ASSETS") {
+        Some(dir) => std::fs::read_to_string(std::path::Path::new(&dir).join(name))
+            .unwrap_or_else(|e| format!("PLATOON_VIEW_ASSETS: {name}: {e}")),
+        None => compiled.to_string(),
+    };
     (
         [
             (header::CONTENT_TYPE, kind),
@@ -210,13 +223,16 @@ async fn play(mut socket: WebSocket, recording: Arc<Recording>) -> Gone {
         let mut ticks = tokio::time::interval(FRAME_INTERVAL);
         ticks.set_missed_tick_behavior(MissedTickBehavior::Skip);
         let mut last = Instant::now();
-        let mut shown: Option<(u64, bool, u64)> = None;
+        let mut shown_step = None;
+        let mut shown_playback = None;
         loop {
-            let now_showing = (player.step(), player.playing, player.speed.to_bits());
-            if shown != Some(now_showing) {
-                shown = Some(now_showing);
+            if shown_step != Some(player.step()) {
+                shown_step = Some(player.step());
                 let frame = recording.frame(player.step());
                 send(&mut socket, Message::Frame(&frame).to_text()).await?;
+            }
+            if shown_playback != Some((player.playing, player.speed.to_bits())) {
+                shown_playback = Some((player.playing, player.speed.to_bits()));
                 let playback = Message::Playback {
                     playing: player.playing,
                     speed: player.speed,
