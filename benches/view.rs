@@ -2,7 +2,7 @@
 //! real browser watching the whole run (headless chromium, as in
 //! tests/view.rs, drawing every frame it is sent) against the same run
 //! without a view, measured in the same session, alternating, median of
-//! three each; and the view's sampler alone (`--view`, no page). Also the
+//! five each; and the view's sampler alone (`--view`, no page). Also the
 //! frames per second the page received (at most about 30, whatever the
 //! step rate).
 //!
@@ -105,7 +105,7 @@ fn main() {
     let watches = [Watch::None, Watch::Sampler, Watch::Browser];
     let mut rates = vec![Vec::new(); watches.len()];
     let mut frames = Vec::new();
-    for round in 0..3 {
+    for round in 0..5 {
         for (i, &watch) in watches.iter().enumerate() {
             let measured = launch(watch, &recording);
             println!(
@@ -122,7 +122,7 @@ fn main() {
         }
     }
     let baseline = median(rates[0].clone());
-    println!("\n55 vehicles, 144 000 steps, tasks, recorder on; median of 3:");
+    println!("\n55 vehicles, 144 000 steps, tasks, recorder on; median of 5:");
     println!("| run | steps/s | ratio to no view |");
     println!("|---|---:|---:|");
     for (i, watch) in watches.iter().enumerate() {
