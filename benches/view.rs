@@ -1,8 +1,8 @@
 //! The view never sets the pace: the launcher's steps per second with a
 //! real browser watching the whole run (headless chromium, as in
-//! tests/view.rs, drawing every frame it is sent) against the same run
+//! tests/view.rs, at the page's default frame rate) against the same run
 //! without a view, measured in the same session, alternating, median of
-//! five each; and the view's sampler alone (`--view`, no page). Also the
+//! seven each; and the view's sampler alone (`--view`, no page). Also the
 //! frames per second the page received (at most about 30, whatever the
 //! step rate).
 //!
@@ -12,10 +12,16 @@
 use std::io::{BufRead, BufReader};
 use std::path::Path;
 use std::process::{Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
 
 /// 55 vehicles, four simulated hours: 144 000 steps, several seconds of
 /// lockstep with the recorder on.
 const SETS: [&str; 2] = ["--set", "duration=14400"];
+
+/// Rounds of the three runs; the figures are their medians.
+const ROUNDS: usize = 7;
 
 /// How a run is watched.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -39,7 +45,14 @@ fn reported_rate(line: &str) -> Option<f64> {
     rest.split_whitespace().next()?.parse().ok()
 }
 
-fn launch(watch: Watch, recording: &Path) -> Measured {
+/// How long one run may take, page included, before it is given up (a
+/// page that never opens would hold `--view-wait` forever).
+const RUN_LIMIT: Duration = Duration::from_secs(300);
+
+/// One run, or `None` if it went wrong on the browser's side (chromium
+/// closed the page, or the run outlived [`RUN_LIMIT`]): the round is then
+/// run again.
+fn launch(watch: Watch, recording: &Path) -> Option<Measured> {
     let mut args = vec!["launch", "launch/ring.toml", "--json"];
     args.extend(SETS);
     args.extend(["--record", recording.to_str().unwrap()]);
@@ -55,8 +68,10 @@ fn launch(watch: Watch, recording: &Path) -> Measured {
         .stderr(Stdio::piped())
         .spawn()
         .expect("the binary starts");
+    let watchdog = Watchdog::new(child.id());
     let lines = BufReader::new(child.stderr.take().unwrap()).lines();
     let mut browser = None;
+    let mut seen = None;
     let mut rate = None;
     for line in lines.map_while(Result::ok) {
         if let Some(url) = line.strip_prefix("view: http://") {
@@ -68,6 +83,7 @@ fn launch(watch: Watch, recording: &Path) -> Measured {
                     .stdout(Stdio::piped())
                     .spawn()
                     .expect("node runs");
+                watchdog.watch(page.id());
                 browser = Some(page);
             }
         }
@@ -75,22 +91,101 @@ fn launch(watch: Watch, recording: &Path) -> Measured {
             rate = reported_rate(&line);
         }
         if line.contains("the run is over") {
-            // The lingering page: a clean end.
-            // SAFETY: kill(2) with a valid pid and signal.
-            unsafe { libc::kill(child.id() as libc::pid_t, libc::SIGINT) };
+            // The lingering page: a clean end, once the page has seen it.
+            if let Some(page) = browser.take() {
+                seen = Some(page.wait_with_output().unwrap());
+            }
+            signal(child.id(), libc::SIGINT);
         }
     }
     let status = child.wait().unwrap();
+    // A page still open here never saw the end: close it.
+    if let Some(mut page) = browser.take() {
+        let _ = page.kill();
+        let _ = page.wait();
+    }
+    if watch == Watch::Browser && seen.is_none() {
+        eprintln!("the run ended before its page: the round runs again");
+        return None;
+    }
+    let frames_per_second = match seen {
+        None => None,
+        Some(output) => {
+            if !output.status.success() {
+                eprintln!(
+                    "the browser failed ({}): the round runs again",
+                    output.status
+                );
+                return None;
+            }
+            let seen: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
+            Some(seen["frames"].as_f64().unwrap() / seen["seconds"].as_f64().unwrap())
+        }
+    };
+    if watchdog.fired() {
+        eprintln!("the run took more than {RUN_LIMIT:?}: the round runs again");
+        return None;
+    }
     assert!(status.success(), "the launch failed");
-    let frames_per_second = browser.map(|page| {
-        let output = page.wait_with_output().unwrap();
-        assert!(output.status.success(), "the browser failed");
-        let seen: serde_json::Value = serde_json::from_slice(&output.stdout).unwrap();
-        seen["frames"].as_f64().unwrap() / seen["seconds"].as_f64().unwrap()
-    });
-    Measured {
+    Some(Measured {
         steps_per_second: rate.expect("the launcher's rate line"),
         frames_per_second,
+    })
+}
+
+fn signal(pid: u32, signal: libc::c_int) {
+    // SAFETY: kill(2) with a pid and a valid signal.
+    unsafe { libc::kill(pid as libc::pid_t, signal) };
+}
+
+/// Kills a run's processes (the launcher, then the browser) if they are
+/// still there after [`RUN_LIMIT`].
+struct Watchdog {
+    pids: Arc<Mutex<Vec<u32>>>,
+    done: Arc<AtomicBool>,
+    fired: Arc<AtomicBool>,
+}
+
+impl Watchdog {
+    fn new(launcher: u32) -> Watchdog {
+        let watchdog = Watchdog {
+            pids: Arc::new(Mutex::new(vec![launcher])),
+            done: Arc::default(),
+            fired: Arc::default(),
+        };
+        let (pids, done, fired) = (
+            watchdog.pids.clone(),
+            watchdog.done.clone(),
+            watchdog.fired.clone(),
+        );
+        std::thread::spawn(move || {
+            let deadline = Instant::now() + RUN_LIMIT;
+            while Instant::now() < deadline {
+                if done.load(Ordering::SeqCst) {
+                    return;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            }
+            fired.store(true, Ordering::SeqCst);
+            for &pid in pids.lock().unwrap().iter() {
+                signal(pid, libc::SIGKILL);
+            }
+        });
+        watchdog
+    }
+
+    fn watch(&self, pid: u32) {
+        self.pids.lock().unwrap().push(pid);
+    }
+
+    fn fired(&self) -> bool {
+        self.fired.load(Ordering::SeqCst)
+    }
+}
+
+impl Drop for Watchdog {
+    fn drop(&mut self) {
+        self.done.store(true, Ordering::SeqCst);
     }
 }
 
@@ -105,9 +200,11 @@ fn main() {
     let watches = [Watch::None, Watch::Sampler, Watch::Browser];
     let mut rates = vec![Vec::new(); watches.len()];
     let mut frames = Vec::new();
-    for round in 0..5 {
+    for round in 0..ROUNDS {
         for (i, &watch) in watches.iter().enumerate() {
-            let measured = launch(watch, &recording);
+            let Some(measured) = (0..3).find_map(|_| launch(watch, &recording)) else {
+                panic!("round {round} {watch:?} failed three times");
+            };
             println!(
                 "round {round} {watch:?}: {:.0} steps/s{}",
                 measured.steps_per_second,
@@ -122,7 +219,7 @@ fn main() {
         }
     }
     let baseline = median(rates[0].clone());
-    println!("\n55 vehicles, 144 000 steps, tasks, recorder on; median of 5:");
+    println!("\n55 vehicles, 144 000 steps, tasks, recorder on; median of {ROUNDS}:");
     println!("| run | steps/s | ratio to no view |");
     println!("|---|---:|---:|");
     for (i, watch) in watches.iter().enumerate() {
@@ -130,9 +227,18 @@ fn main() {
         let name = match watch {
             Watch::None => "no view (baseline)",
             Watch::Sampler => "--view, no page open",
-            Watch::Browser => "--view, chromium drawing every frame",
+            Watch::Browser => "--view, chromium on the page",
         };
         println!("| {name} | {rate:.0} | {:.2} |", rate / baseline);
+    }
+    // Each round's runs follow each other within a minute: their ratio
+    // cancels the machine's slower drift.
+    for (i, watch) in watches.iter().enumerate().skip(1) {
+        let paired = (0..ROUNDS).map(|r| rates[i][r] / rates[0][r]).collect();
+        println!(
+            "{watch:?} / None, round by round: median {:.2}",
+            median(paired)
+        );
     }
     println!("page frames/s: median {:.1}", median(frames));
 }

@@ -16,10 +16,13 @@ try {
   await page.goto(url);
   await page.waitForFunction(() => window.viewState && viewState.frames > 0, null, { timeout: 60000 });
   const started = Date.now();
-  await page.waitForFunction(() => viewState.state === "run complete", null, {
+  // The end, or the socket gone before it (then this run does not count).
+  await page.waitForFunction(() => viewState.state === "run complete" || viewState.state.startsWith("disconnected"), null, {
     timeout: 600000,
     polling: 200,
   });
+  const state = await page.evaluate(() => viewState.state);
+  if (state !== "run complete") throw new Error(`the page ended ${state}`);
   const seconds = (Date.now() - started) / 1000;
   const frames = await page.evaluate(() => viewState.frames);
   console.log(JSON.stringify({ frames, seconds }));

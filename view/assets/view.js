@@ -50,7 +50,7 @@ const $ = (id) => document.getElementById(id);
 // ---------------------------------------------------------------- socket
 
 function connect() {
-  const socket = new WebSocket(`ws://${location.host}/ws`);
+  const socket = new WebSocket(`ws://${location.host}/ws?fps=${FPS}`);
   view.socket = socket;
   socket.onmessage = (event) => receive(JSON.parse(event.data));
   socket.onclose = () => {

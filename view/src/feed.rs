@@ -159,6 +159,11 @@ impl Feed {
         let _ = pages.wait_for(|&n| n > 0).await;
     }
 
+    /// Whether the run is over.
+    pub fn is_over(&self) -> bool {
+        self.latest.lock().expect("the feed's lock").end.is_some()
+    }
+
     /// The run is over.
     pub fn end(&self, end: End) {
         self.latest.lock().expect("the feed's lock").end = Some(end);

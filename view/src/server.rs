@@ -2,9 +2,10 @@
 
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::time::Duration;
 
 use axum::extract::ws::{Message as WsMessage, WebSocket, WebSocketUpgrade};
-use axum::extract::State;
+use axum::extract::{RawQuery, State};
 use axum::http::header;
 use axum::response::IntoResponse;
 use axum::routing::get;
@@ -140,14 +141,35 @@ fn asset(kind: &'static str, name: &str, compiled: &'static str) -> impl IntoRes
     )
 }
 
-async fn socket(upgrade: WebSocketUpgrade, State(source): State<Source>) -> impl IntoResponse {
+async fn socket(
+    upgrade: WebSocketUpgrade,
+    State(source): State<Source>,
+    RawQuery(query): RawQuery,
+) -> impl IntoResponse {
+    let interval = page_interval(query.as_deref());
     upgrade.on_upgrade(move |socket| async move {
         let gone = match source {
-            Source::Feed(feed) => follow(socket, feed).await,
-            Source::Recording(recording) => play(socket, recording).await,
+            Source::Feed(feed) => follow(socket, feed, interval).await,
+            Source::Recording(recording) => play(socket, recording, interval).await,
         };
         tracing::debug!("a page left the view: {gone}");
     })
+}
+
+/// How often a page is sent news: the socket's `?fps=N` (1-30, what the
+/// page draws) asks for at most N frames a second, so a page that draws 10
+/// is not sent 30 to parse; without it, or with a value that is not a
+/// number, [`FRAME_INTERVAL`].
+fn page_interval(query: Option<&str>) -> Duration {
+    let fps = query
+        .into_iter()
+        .flat_map(|query| query.split('&'))
+        .find_map(|pair| pair.strip_prefix("fps=")?.parse::<f64>().ok())
+        .filter(|fps| fps.is_finite());
+    match fps {
+        Some(fps) => Duration::from_secs_f64(1.0 / fps.clamp(1.0, 30.0)).max(FRAME_INTERVAL),
+        None => FRAME_INTERVAL,
+    }
 }
 
 /// Why a socket ended.
@@ -170,9 +192,9 @@ fn closes(incoming: &Option<Result<WsMessage, axum::Error>>) -> bool {
 }
 
 /// A page watching a run: the run, then at most one batch of news per
-/// frame interval. A slow page only falls behind: it is sent the latest
-/// frame when it is ready, never the ones it missed.
-async fn follow(mut socket: WebSocket, feed: Arc<Feed>) -> Gone {
+/// `interval`. A slow page only falls behind: it is sent the latest frame
+/// when it is ready, never the ones it missed.
+async fn follow(mut socket: WebSocket, feed: Arc<Feed>, interval: Duration) -> Gone {
     let _page = feed.open_page();
     let mut news = feed.subscribe();
     let mut cursor = Cursor::default();
@@ -196,7 +218,7 @@ async fn follow(mut socket: WebSocket, feed: Arc<Feed>) -> Gone {
                 };
                 send(&mut socket, Message::End { how, message }.to_text()).await?;
             }
-            let next = Instant::now() + FRAME_INTERVAL;
+            let next = Instant::now() + interval;
             tokio::select! {
                 changed = news.changed() => if changed.is_err() {
                     return Err("the run's feed closed");
@@ -205,7 +227,10 @@ async fn follow(mut socket: WebSocket, feed: Arc<Feed>) -> Gone {
                     return Err("the page closed");
                 },
             }
-            tokio::time::sleep_until(next).await;
+            // The end goes out at once: the launcher says the page shows it.
+            if !feed.is_over() {
+                tokio::time::sleep_until(next).await;
+            }
         }
     }
     .await;
@@ -213,14 +238,14 @@ async fn follow(mut socket: WebSocket, feed: Arc<Feed>) -> Gone {
 }
 
 /// A page playing a recording: the run and its whole history, then the
-/// frame on screen whenever it changes, at most once per frame interval.
-async fn play(mut socket: WebSocket, recording: Arc<Recording>) -> Gone {
+/// frame on screen whenever it changes, at most once per `interval`.
+async fn play(mut socket: WebSocket, recording: Arc<Recording>, interval: Duration) -> Gone {
     let mut player = Player::new(&recording);
     let result: Result<(), Gone> = async {
         for text in recording.opening() {
             send(&mut socket, text).await?;
         }
-        let mut ticks = tokio::time::interval(FRAME_INTERVAL);
+        let mut ticks = tokio::time::interval(interval);
         ticks.set_missed_tick_behavior(MissedTickBehavior::Skip);
         let mut last = Instant::now();
         let mut shown_step = None;
@@ -260,4 +285,24 @@ async fn play(mut socket: WebSocket, recording: Arc<Recording>) -> Gone {
     }
     .await;
     result.err().unwrap_or("done")
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_page_asks_for_its_frame_rate_within_1_to_30() {
+        let ms = |query| page_interval(query).as_secs_f64() * 1000.0;
+        assert_eq!(ms(Some("fps=10")), 100.0);
+        assert_eq!(ms(Some("x=1&fps=4")), 250.0);
+        assert_eq!(ms(Some("fps=0.5")), 1000.0);
+        let thirtieth = Duration::from_secs_f64(1.0 / 30.0);
+        assert_eq!(page_interval(Some("fps=30")), thirtieth);
+        assert_eq!(page_interval(Some("fps=1000")), thirtieth);
+        // No rate: the display rate.
+        assert_eq!(page_interval(Some("fps=ten")), FRAME_INTERVAL);
+        assert_eq!(page_interval(Some("fps=NaN")), FRAME_INTERVAL);
+        assert_eq!(page_interval(None), FRAME_INTERVAL);
+    }
 }
