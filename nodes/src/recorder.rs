@@ -3,11 +3,12 @@
 //! Like the vehicles, the recorder works inside Zenoh's callback: a
 //! [`Recorder`] behind a mutex sorts out the handshake (it answers Hello once
 //! it has every vehicle's step-0 state), records each state once, skips the
-//! handshake chatter, and gathers the step's messages in one buffer. At each
-//! tick the buffer goes to a writer thread, so file I/O and compression never
-//! run on the async threads, and the writer wakes once per step. (Handing
-//! every message to a task instead woke a thread per message: in `tasks`
-//! that halved the lockstep's rate.) On Stop, Error, or the clock leaving,
+//! handshake chatter, and gathers the messages of many steps in one buffer.
+//! At the tick that ends a step, once the buffer holds [`BATCH_BYTES`], it
+//! goes to a writer thread, so file I/O and compression never run on the
+//! async threads, and the writer wakes a few times a second. (Handing every
+//! message to a task instead woke a thread per message: in `tasks` that
+//! halved the lockstep's rate.) On Stop, Error, or the clock leaving,
 //! the file is finished once every vehicle's last state is in, or after a
 //! grace period; a stopped run whose last states never came is then
 //! reported as aborted, naming them, never as complete.
@@ -47,6 +48,13 @@ pub struct RecorderReport {
 /// can overtake the last states, which reach the clock and the recorder on
 /// different threads.
 const GRACE: Duration = Duration::from_secs(2);
+
+/// How many payload bytes the recorder gathers before it hands them to
+/// the writer thread, at the tick that ends a step: a wake-up of the writer
+/// at every step (20 000 a second in the README's run) cost the lockstep's
+/// thread more than the writing, which goes a chunk at a time anyway. The
+/// rest is handed over at Stop, Error or the end.
+const BATCH_BYTES: usize = 256 << 10;
 
 /// Messages for the writer thread, their payloads in one buffer.
 #[derive(Debug, Default)]
@@ -206,7 +214,9 @@ impl Recorder {
                     self.last_tick = Some(tick.step);
                     let log_time = self.spec.log_time(tick.step);
                     self.batch.push(Channel::Clock, log_time, payload);
-                    self.hand_over();
+                    if self.batch.bytes.len() >= BATCH_BYTES {
+                        self.hand_over();
+                    }
                 }
                 Ok(tick) => {
                     let what = format!(
@@ -609,10 +619,17 @@ mod tests {
         // A repeated step-0 state (vehicles answer every Hello) is not recorded again.
         r.handle(&zero[1].0, &zero[1].1, CLOCK);
         assert!(r.handle(&hello_key, &hello, CLOCK).ready);
-        // The tick hands the gathered messages over, payloads byte for byte.
+        // The messages wait in the buffer (far from full) until the end.
         let tick = codec::encode(&Tick { step: 0, t: 0.0 });
         r.handle(&topics::clock("r"), &tick, CLOCK);
-        let batch = batches.try_recv().expect("a batch at the tick");
+        assert!(batches.try_recv().is_err());
+        // Garbage and a state on the wrong vehicle's key are counted, not recorded.
+        r.handle(&topics::clock("r"), &[1, 2, 3], CLOCK);
+        r.handle(&zero[0].0, &zero[1].1, CLOCK);
+        assert_eq!(r.malformed.total(), 2);
+        // The end hands them over, payloads byte for byte.
+        r.finish();
+        let batch = batches.try_recv().expect("a batch at the end");
         let written: Vec<(Channel, &[u8])> = batch
             .records
             .iter()
@@ -625,13 +642,24 @@ mod tests {
             (Channel::Clock, &tick),
         ];
         assert_eq!(written, expected);
-        assert_eq!(r.malformed.total(), 0);
-        // Garbage and a state on the wrong vehicle's key are counted, not recorded.
-        r.handle(&topics::clock("r"), &[1, 2, 3], CLOCK);
-        r.handle(&zero[0].0, &zero[1].1, CLOCK);
-        assert_eq!(r.malformed.total(), 2);
-        r.finish();
         assert!(batches.try_recv().is_err());
+    }
+
+    #[test]
+    fn a_full_buffer_goes_to_the_writer_at_the_tick_that_ends_its_step() {
+        let (mut r, batches) = recorder();
+        // The tick of step 0 checks the buffer; fill it past the mark first
+        // (the recorder keeps what any step brings: here one state).
+        let (key, payload) = state(&r, 0, 0);
+        r.handle(&key, &payload, CLOCK);
+        r.batch.bytes.resize(BATCH_BYTES, 0);
+        assert!(batches.try_recv().is_err());
+        let tick = codec::encode(&Tick { step: 0, t: 0.0 });
+        r.handle(&topics::clock("r"), &tick, CLOCK);
+        let batch = batches.try_recv().expect("a batch at the tick");
+        let channels: Vec<Channel> = batch.records.iter().map(|r| r.0).collect();
+        assert_eq!(channels, [Channel::State(0), Channel::Clock]);
+        assert!(r.batch.records.is_empty());
     }
 
     #[test]

@@ -17,6 +17,7 @@
 pub mod analysis;
 pub mod export;
 pub mod figures;
+pub mod mcap_file;
 pub mod plot;
 pub mod reader;
 pub mod steps;
@@ -29,6 +30,10 @@ pub use writer::RecordingWriter;
 /// Version 2 added each vehicle's law parameters, lag and class to the
 /// roster; version 1 files are read as the paper's parameters.
 pub const FORMAT_VERSION: u32 = 2;
+
+/// The most vehicles a recording holds: a channel each, and the clock's and
+/// control's, in MCAP's 16-bit channel ids.
+pub const MAX_RECORDED_VEHICLES: u32 = u16::MAX as u32 + 1 - 2;
 
 /// A recording that cannot be read or written, and why. Every variant names
 /// the file (`path`, as the user gave it). The causes are `reason`, not
@@ -95,6 +100,9 @@ pub enum RecordingError {
     /// there.
     #[error("{reason}; recording closed: {path}")]
     Stopped { path: String, reason: String },
+    /// More vehicles than a recording has channels for (bad input).
+    #[error("{path}: a recording holds at most {MAX_RECORDED_VEHICLES} vehicles (MCAP channel ids are 16 bits), this run has {vehicles}; run it with --no-record")]
+    TooManyVehicles { path: String, vehicles: u32 },
     /// The MCAP layer failed.
     #[error("{path}: {reason}")]
     Mcap {

@@ -6,13 +6,14 @@ use std::fs::File;
 use std::io::{BufWriter, Seek, Write};
 use std::path::{Path, PathBuf};
 
-use mcap::records::{MessageHeader, Metadata};
-use mcap::{Attachment, Compression, WriteOptions, Writer};
+use mcap::records::Metadata;
+use mcap::{Compression, WriteOptions, Writer};
 use platoon_messages::{codec, topics, Control, Tick};
 use platoon_model::engine::{self, Summary};
 use platoon_model::run::RunSpec;
 
-use crate::{Kind, RecordingError, FORMAT_VERSION};
+use crate::mcap_file::McapFile;
+use crate::{Kind, RecordingError, FORMAT_VERSION, MAX_RECORDED_VEHICLES};
 
 /// Creates `path` for writing, with its folder; a path that cannot be
 /// created is the user's [`RecordingError::Create`].
@@ -28,24 +29,12 @@ pub(crate) fn create_file(path: &Path) -> Result<BufWriter<File>, RecordingError
     Ok(BufWriter::with_capacity(1 << 20, file))
 }
 
-/// Starts an MCAP stream (zstd chunks) whose first record is the `platoon`
-/// metadata of `spec`; `format_version` marks a recording this crate reads.
-pub(crate) fn create_mcap<W: Write + Seek>(
-    out: W,
+/// The `platoon` metadata of `spec`; `format_version` marks a recording
+/// this crate reads.
+pub(crate) fn platoon_metadata(
     spec: &RunSpec,
     format_version: Option<u32>,
-) -> Result<Writer<W>, mcap::McapError> {
-    let mut writer = WriteOptions::new()
-        .compression(Some(Compression::Zstd))
-        .compression_threads(0)
-        .compression_level(1)
-        // A message index per channel and chunk: with a channel per vehicle
-        // that was one record per message, which tripled the writer's time
-        // and made files 5 times larger. Readers read chunks in order.
-        .emit_message_indexes(false)
-        .profile("platoon")
-        .library(concat!("platoon/", env!("CARGO_PKG_VERSION")))
-        .create(out)?;
+) -> BTreeMap<String, String> {
     let mut metadata = BTreeMap::new();
     if let Some(version) = format_version {
         metadata.insert("format_version".to_string(), version.to_string());
@@ -59,20 +48,53 @@ pub(crate) fn create_mcap<W: Write + Seek>(
         "roster".to_string(),
         serde_json::to_string(&spec.roster).expect("serialisable"),
     );
+    metadata
+}
+
+/// The file's profile and library, in its header.
+const PROFILE: &str = "platoon";
+const LIBRARY: &str = concat!("platoon/", env!("CARGO_PKG_VERSION"));
+
+/// Starts an MCAP stream (zstd chunks, with the mcap crate's writer) whose
+/// first record is the `platoon` metadata of `spec`, for an export.
+pub(crate) fn create_mcap<W: Write + Seek>(
+    out: W,
+    spec: &RunSpec,
+    format_version: Option<u32>,
+) -> Result<Writer<W>, mcap::McapError> {
+    let mut writer = WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .compression_threads(0)
+        .compression_level(1)
+        // A message index per channel and chunk: with a channel per vehicle
+        // that was one record per message. Readers read chunks in order.
+        .emit_message_indexes(false)
+        .profile(PROFILE)
+        .library(LIBRARY)
+        .create(out)?;
     writer.write_metadata(&Metadata {
         name: "platoon".into(),
-        metadata,
+        metadata: platoon_metadata(spec, format_version),
     })?;
     Ok(writer)
 }
 
 /// A failed write of `path` at `step`, with the operating system's cause
 /// when the file system refused it.
-fn write_error(path: &Path, reason: mcap::McapError, step: u64) -> RecordingError {
+fn write_error(path: &Path, reason: std::io::Error, step: u64) -> RecordingError {
     let path = path.display().to_string();
-    match reason {
-        mcap::McapError::Io(reason) => RecordingError::WriteFailed { path, step, reason },
-        reason => RecordingError::Mcap { path, reason },
+    RecordingError::WriteFailed { path, step, reason }
+}
+
+/// Whether `spec`'s run fits in a recording's channels.
+fn check_size(path: &Path, spec: &RunSpec) -> Result<(), RecordingError> {
+    let vehicles = spec.roster.ring.vehicles;
+    match vehicles <= MAX_RECORDED_VEHICLES {
+        true => Ok(()),
+        false => Err(RecordingError::TooManyVehicles {
+            path: path.display().to_string(),
+            vehicles,
+        }),
     }
 }
 
@@ -89,11 +111,11 @@ pub enum Channel {
 
 /// An open recording of one run, its channels laid out at creation: every
 /// vehicle's state in id order, then the clock, then control. Dropping it
-/// without [`finish`](Self::finish) still closes the stream properly (the
-/// mcap writer finishes on drop).
-pub struct RecordingWriter<W: Write + Seek = BufWriter<File>> {
+/// without [`finish`](Self::finish) still closes the stream properly
+/// ([`McapFile`] finishes on drop).
+pub struct RecordingWriter<W: Write = BufWriter<File>> {
     file: PathBuf,
-    writer: Writer<W>,
+    writer: McapFile<W>,
     /// Channel ids: the vehicles', then the clock's and control's.
     channels: Vec<u16>,
     sequence: u32,
@@ -107,26 +129,29 @@ impl RecordingWriter {
     /// Creates the file (and its folder) and writes the run's metadata,
     /// launch file and channels.
     pub fn create(path: &Path, spec: &RunSpec) -> Result<RecordingWriter, RecordingError> {
+        check_size(path, spec)?;
         RecordingWriter::new(create_file(path)?, path, spec)
     }
 }
 
-impl<W: Write + Seek> RecordingWriter<W> {
+impl<W: Write> RecordingWriter<W> {
     /// A recording of `spec` into `out`; `path` names it in errors.
     pub fn new(out: W, path: &Path, spec: &RunSpec) -> Result<RecordingWriter<W>, RecordingError> {
-        let mcap = |reason| write_error(path, reason, 0);
-        let mut writer = create_mcap(out, spec, Some(FORMAT_VERSION)).map_err(mcap)?;
+        check_size(path, spec)?;
+        let failed = |reason| write_error(path, reason, 0);
+        let mut writer = McapFile::new(out, PROFILE, LIBRARY).map_err(failed)?;
         writer
-            .attach(&Attachment {
-                log_time: 0,
-                create_time: 0,
-                name: "launch.toml".into(),
-                media_type: "application/toml".into(),
-                data: spec.launch_file.as_bytes().into(),
-            })
-            .map_err(mcap)?;
+            .metadata("platoon", &platoon_metadata(spec, Some(FORMAT_VERSION)))
+            .map_err(failed)?;
+        writer
+            .attachment(
+                "launch.toml",
+                "application/toml",
+                spec.launch_file.as_bytes(),
+            )
+            .map_err(failed)?;
         let run = spec.run.as_str();
-        let mut schemas = BTreeMap::new();
+        let mut schemas: Vec<Kind> = Vec::new();
         let mut channels = Vec::with_capacity(spec.roster.ring.vehicles as usize + 2);
         let topics = (0..spec.roster.ring.vehicles)
             .map(|id| (Kind::State, topics::vehicle_state(run, id)))
@@ -134,23 +159,23 @@ impl<W: Write + Seek> RecordingWriter<W> {
                 (Kind::Tick, topics::clock(run)),
                 (Kind::Control, topics::control(run)),
             ]);
-        for (kind, topic) in topics {
-            let schema = match schemas.get(&kind.schema_name()) {
-                Some(&id) => id,
+        for ((kind, topic), channel) in topics.zip(0..=u16::MAX) {
+            let schema = match schemas.iter().position(|&k| k == kind) {
+                Some(i) => i as u16 + 1,
                 None => {
+                    schemas.push(kind);
+                    let id = schemas.len() as u16;
                     let layout = kind.layout().as_bytes();
-                    let id = writer
-                        .add_schema(kind.schema_name(), "platoon-layout", layout)
-                        .map_err(mcap)?;
-                    schemas.insert(kind.schema_name(), id);
+                    writer
+                        .schema(id, kind.schema_name(), "platoon-layout", layout)
+                        .map_err(failed)?;
                     id
                 }
             };
-            channels.push(
-                writer
-                    .add_channel(schema, &topic, "bincode", &BTreeMap::new())
-                    .map_err(mcap)?,
-            );
+            writer
+                .channel(channel, schema, &topic, "bincode")
+                .map_err(failed)?;
+            channels.push(channel);
         }
         Ok(RecordingWriter {
             file: path.to_path_buf(),
@@ -169,7 +194,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
 
     /// A failed write at `log_time`: the operating system's cause and the
     /// step, when the file system refused it (a full disk, a quota).
-    fn error(&self, reason: mcap::McapError, log_time: u64) -> RecordingError {
+    fn error(&self, reason: std::io::Error, log_time: u64) -> RecordingError {
         let step = (log_time as f64 / 1e9 / self.dt).round() as u64;
         write_error(&self.file, reason, step)
     }
@@ -188,24 +213,17 @@ impl<W: Write + Seek> RecordingWriter<W> {
             Channel::Control => vehicles + 1,
         };
         self.sequence = self.sequence.wrapping_add(1);
-        let header = MessageHeader {
-            channel_id: self.channels[index],
-            sequence: self.sequence,
-            log_time,
-            publish_time: log_time,
-        };
         self.last_time = log_time;
         self.writer
-            .write_to_known_channel(&header, payload)
+            .message(self.channels[index], self.sequence, log_time, payload)
             .map_err(|reason| self.error(reason, log_time))
     }
 
     /// Writes the summary and closes the stream.
     pub fn finish(mut self) -> Result<(), RecordingError> {
-        match self.writer.finish() {
-            Ok(_) => Ok(()),
-            Err(reason) => Err(self.error(reason, self.last_time)),
-        }
+        self.writer
+            .finish()
+            .map_err(|reason| self.error(reason, self.last_time))
     }
 }
 
@@ -214,7 +232,7 @@ impl<W: Write + Seek> RecordingWriter<W> {
 /// tick, Stop. `stop()` is asked before every step: once it gives a reason,
 /// the recording ends there with an Error, is closed, and the reason is
 /// the error.
-pub fn record_inline<W: Write + Seek>(
+pub fn record_inline<W: Write>(
     spec: &RunSpec,
     mut writer: RecordingWriter<W>,
     stop: impl Fn() -> Option<String>,
@@ -261,5 +279,40 @@ pub fn record_inline<W: Write + Seek>(
         }
         // Dropping the writer still closes the file.
         Err(e) => Err(e),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use platoon_model::scenario::Scenario;
+
+    fn spec(vehicles: u32) -> RunSpec {
+        let scenario = Scenario {
+            vehicles: Some(vehicles),
+            ring_length: 10.0 * vehicles as f64,
+            ..Scenario::default()
+        };
+        RunSpec::new("r", scenario, "")
+    }
+
+    #[test]
+    fn a_run_with_more_vehicles_than_channels_is_refused_before_the_file_is_made() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("big.mcap");
+        let refused = RecordingWriter::create(&path, &spec(MAX_RECORDED_VEHICLES + 1));
+        match refused {
+            Err(e @ RecordingError::TooManyVehicles { .. }) => {
+                assert!(e.is_bad_input());
+                assert!(e.to_string().contains("at most 65534 vehicles"), "{e}");
+                assert!(e.to_string().contains("this run has 65535"), "{e}");
+            }
+            Err(e) => panic!("{e}"),
+            Ok(_) => panic!("65 535 vehicles were recorded"),
+        }
+        assert!(!path.exists());
+        // The largest that fits has the last channel id.
+        let largest = RecordingWriter::create(&path, &spec(MAX_RECORDED_VEHICLES)).unwrap();
+        assert_eq!(largest.channels.last(), Some(&u16::MAX));
     }
 }
