@@ -3,13 +3,14 @@
 //! tests/view.rs, at the page's default frame rate) against the same run
 //! without a view, measured in the same session, alternating, median of
 //! seven each; and the view's sampler alone (`--view`, no page). Also the
-//! frames per second the page received (at most about 30, whatever the
-//! step rate).
+//! frames per second the page received (at most what it asks for, 10 by
+//! default, whatever the step rate).
 //!
 //! `cargo bench --bench view` (needs node, `npm ci --prefix tests/browser`
 //! and Debian's chromium, as the tests do).
 
 use std::io::{BufRead, BufReader};
+use std::os::unix::process::CommandExt;
 use std::path::Path;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -77,10 +78,13 @@ fn launch(watch: Watch, recording: &Path) -> Option<Measured> {
         if let Some(url) = line.strip_prefix("view: http://") {
             if watch == Watch::Browser {
                 let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/browser/watch.mjs");
+                // A group of its own: node and the chromium it starts end
+                // together.
                 let page = Command::new("node")
                     .arg(script)
                     .arg(format!("http://{url}"))
                     .stdout(Stdio::piped())
+                    .process_group(0)
                     .spawn()
                     .expect("node runs");
                 watchdog.watch(page.id());
@@ -90,6 +94,10 @@ fn launch(watch: Watch, recording: &Path) -> Option<Measured> {
         if line.contains("steps/s") {
             rate = reported_rate(&line);
         }
+        if line.contains("the run failed") {
+            // It would linger for its page.
+            signal(child.id(), libc::SIGINT);
+        }
         if line.contains("the run is over") {
             // The lingering page: a clean end, once the page has seen it.
             if let Some(page) = browser.take() {
@@ -98,14 +106,15 @@ fn launch(watch: Watch, recording: &Path) -> Option<Measured> {
             signal(child.id(), libc::SIGINT);
         }
     }
+    let fired = watchdog.disarm();
     let status = child.wait().unwrap();
-    // A page still open here never saw the end: close it.
+    // A page still open here never saw the end: close it and its browser.
     if let Some(mut page) = browser.take() {
-        let _ = page.kill();
+        signal_group(page.id(), libc::SIGKILL);
         let _ = page.wait();
     }
     if watch == Watch::Browser && seen.is_none() {
-        eprintln!("the run ended before its page: the round runs again");
+        eprintln!("the run ended before its page: it runs again");
         return None;
     }
     let frames_per_second = match seen {
@@ -122,8 +131,8 @@ fn launch(watch: Watch, recording: &Path) -> Option<Measured> {
             Some(seen["frames"].as_f64().unwrap() / seen["seconds"].as_f64().unwrap())
         }
     };
-    if watchdog.fired() {
-        eprintln!("the run took more than {RUN_LIMIT:?}: the round runs again");
+    if fired {
+        eprintln!("the run took more than {RUN_LIMIT:?}: it runs again");
         return None;
     }
     assert!(status.success(), "the launch failed");
@@ -138,8 +147,14 @@ fn signal(pid: u32, signal: libc::c_int) {
     unsafe { libc::kill(pid as libc::pid_t, signal) };
 }
 
-/// Kills a run's processes (the launcher, then the browser) if they are
-/// still there after [`RUN_LIMIT`].
+/// Signals the process group `leader` leads.
+fn signal_group(leader: u32, signal: libc::c_int) {
+    // SAFETY: kill(2) with a negative pid (a group) and a valid signal.
+    unsafe { libc::kill(-(leader as libc::pid_t), signal) };
+}
+
+/// Kills a run's processes (the launcher, then the browser's group) if
+/// they are still there after [`RUN_LIMIT`].
 struct Watchdog {
     pids: Arc<Mutex<Vec<u32>>>,
     done: Arc<AtomicBool>,
@@ -166,9 +181,16 @@ impl Watchdog {
                 }
                 std::thread::sleep(Duration::from_millis(100));
             }
+            // Under the lock: `disarm` after this waits for it.
+            let pids = pids.lock().unwrap();
+            if done.load(Ordering::SeqCst) {
+                return;
+            }
             fired.store(true, Ordering::SeqCst);
-            for &pid in pids.lock().unwrap().iter() {
-                signal(pid, libc::SIGKILL);
+            let (launcher, pages) = pids.split_first().expect("the launcher's pid");
+            signal(*launcher, libc::SIGKILL);
+            for &page in pages {
+                signal_group(page, libc::SIGKILL);
             }
         });
         watchdog
@@ -178,7 +200,11 @@ impl Watchdog {
         self.pids.lock().unwrap().push(pid);
     }
 
-    fn fired(&self) -> bool {
+    /// Stops watching (before the processes are reaped, so that their
+    /// pids cannot be another's when it fires); whether it had fired.
+    fn disarm(&self) -> bool {
+        let _pids = self.pids.lock().unwrap();
+        self.done.store(true, Ordering::SeqCst);
         self.fired.load(Ordering::SeqCst)
     }
 }

@@ -6,7 +6,8 @@
 //! handshake chatter, and gathers the messages of many steps in one buffer.
 //! At the tick that ends a step, once the buffer holds [`BATCH_BYTES`], it
 //! goes to a writer thread, so file I/O and compression never run on the
-//! async threads, and the writer wakes a few times a second. (Handing every
+//! async threads, and the writer wakes about every 100 steps of the README's
+//! run rather than at every step. (Handing every
 //! message to a task instead woke a thread per message: in `tasks` that
 //! halved the lockstep's rate.) On Stop, Error, or the clock leaving,
 //! the file is finished once every vehicle's last state is in, or after a

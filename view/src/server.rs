@@ -227,9 +227,18 @@ async fn follow(mut socket: WebSocket, feed: Arc<Feed>, interval: Duration) -> G
                     return Err("the page closed");
                 },
             }
-            // The end goes out at once: the launcher says the page shows it.
-            if !feed.is_over() {
-                tokio::time::sleep_until(next).await;
+            // Paced, but the end goes out at once: the launcher says the
+            // page shows it. What comes meanwhile is sent at the top.
+            let ended = async {
+                while !feed.is_over() {
+                    if news.changed().await.is_err() {
+                        return;
+                    }
+                }
+            };
+            tokio::select! {
+                _ = tokio::time::sleep_until(next) => {}
+                _ = ended => {}
             }
         }
     }
