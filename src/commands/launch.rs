@@ -272,8 +272,11 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                 Err(e) => Ended::Aborted(format!("{e:#}")),
             },
         );
-        // A signal asked for the end: no lingering then.
-        if crate::signals::caught().is_none() {
+        // A signal asked for the end: no lingering then. One that came
+        // after a complete run ends only the page, as in `linger`.
+        if crate::signals::caught().is_some() && result.is_ok() {
+            crate::signals::forget();
+        } else if crate::signals::caught().is_none() {
             let what = match &result {
                 Ok(()) => "the run is over; the page shows its end".to_string(),
                 Err(e) => format!("the run failed ({e:#}); the page shows how far it got"),

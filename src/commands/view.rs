@@ -160,8 +160,12 @@ async fn watch(args: &Args, bound: Bound) -> anyhow::Result<()> {
             Err(anyhow::anyhow!("run {run} ended early: {why}"))
         }
     };
-    if crate::signals::caught().is_none() {
-        linger(server, "the page shows the run's end").await?;
+    match crate::signals::caught() {
+        None => linger(server, "the page shows the run's end").await?,
+        // A signal between the run's end and the lingering page ends only
+        // the page (a run it had stopped would have ended early).
+        Some(_) if result.is_ok() => crate::signals::forget(),
+        Some(_) => {}
     }
     // As the launcher's: the exit code is the run's.
     result
