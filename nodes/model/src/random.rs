@@ -1,6 +1,8 @@
 //! The model's own random streams: SplitMix64 (Steele, Lea and Flood 2014).
 //! Small, fast, and the same on every platform, so a seed names one outcome.
 
+mod ziggurat;
+
 /// A SplitMix64 generator.
 #[derive(Debug, Clone)]
 pub struct SplitMix64 {
@@ -60,13 +62,17 @@ impl HashPrefix {
         unit(self.0)
     }
 
-    /// The standard normal draw of `normal_hash` with these words:
-    /// Box-Muller of the words followed by 0 and by 1.
+    /// The 64 bits of the words so far.
+    #[inline]
+    fn bits(self) -> u64 {
+        self.0
+    }
+
+    /// The standard normal draw of `normal_hash` with these words: the
+    /// ziggurat, attempt `a` drawing from the words followed by `a`.
     #[inline]
     pub fn normal(self) -> f64 {
-        let u1 = self.push(0).unit();
-        let u2 = self.push(1).unit();
-        (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        ziggurat::normal(|attempt| self.push(attempt))
     }
 }
 
@@ -79,10 +85,12 @@ pub fn uniform_hash(seed: u64, words: &[u64]) -> f64 {
         .unit()
 }
 
-/// A standard normal draw that is a pure function of its arguments:
-/// Box-Muller, `sqrt(-2 ln(1 - u1)) cos(2 pi u2)`, with `u1` and `u2` the
-/// [`uniform_hash`] draws of `words` followed by 0 and by 1 (docs/model.md
-/// section 10.7; `1 - u1` is in (0, 1], so the logarithm is finite).
+/// A standard normal draw that is a pure function of its arguments: the
+/// ziggurat of Marsaglia and Tsang with 256 layers, its attempt `a` taking
+/// its bits from the [`uniform_hash`] state of `words` followed by `a`
+/// (docs/model.md section 10.7). Nearly every draw is one hash and one
+/// multiplication; the same on every platform, since only the rare wedge
+/// and tail draws call the system's `exp` and `ln`.
 pub fn normal_hash(seed: u64, words: [u64; 3]) -> f64 {
     words
         .iter()
@@ -114,16 +122,31 @@ mod tests {
     }
 
     #[test]
-    fn normal_draws_are_box_muller_of_two_uniform_hashes_and_standard() {
-        let (u1, u2) = (
-            uniform_hash(7, &[1, 2, 3, 0]),
-            uniform_hash(7, &[1, 2, 3, 1]),
-        );
-        let expected = (-2.0 * (1.0 - u1).ln()).sqrt() * (std::f64::consts::TAU * u2).cos();
-        assert_eq!(normal_hash(7, [1, 2, 3]).to_bits(), expected.to_bits());
-        // 200 000 draws: mean 0 and variance 1 within 5 standard errors,
-        // and about 4.55 % beyond two standard deviations.
-        let n = 200_000u64;
+    fn a_normal_draw_inside_its_layer_is_its_point_scaled_to_the_layer() {
+        // Attempt 0 of the words [1, 2, 3]: the layer is the low 8 bits, the
+        // point 2u - 1 in [-1, 1); inside the layer's rectangle, that is the
+        // draw.
+        let inside = (0..100u64)
+            .filter_map(|k| {
+                let draw = HashPrefix::new(7).push(1).push(2).push(k).push(0);
+                let layer = (draw.bits() & 0xFF) as usize;
+                let x = (2.0 * uniform_hash(7, &[1, 2, k, 0]) - 1.0) * ziggurat::X[layer];
+                (x.abs() < ziggurat::X[layer + 1]).then_some((k, x))
+            })
+            .collect::<Vec<_>>();
+        assert!(inside.len() > 90, "{}", inside.len());
+        for (k, x) in inside {
+            assert_eq!(normal_hash(7, [1, 2, k]).to_bits(), x.to_bits());
+        }
+    }
+
+    #[test]
+    fn normal_draws_are_standard_normal_into_the_tails() {
+        // 1 000 000 draws: mean 0 and variance 1 within 5 standard errors,
+        // and the share beyond 1, 2, 3, the ziggurat's tail edge R and 4
+        // standard deviations within 5 binomial standard errors of
+        // erfc(x / sqrt 2) (mpmath, 15 digits).
+        let n = 1_000_000u64;
         let draws: Vec<f64> = (0..n).map(|k| normal_hash(1, [9, 4, k])).collect();
         let mean = draws.iter().sum::<f64>() / n as f64;
         let variance = draws.iter().map(|z| (z - mean).powi(2)).sum::<f64>() / n as f64;
@@ -133,7 +156,22 @@ mod tests {
             (variance - 1.0).abs() < 5.0 * se * 2f64.sqrt(),
             "variance {variance}"
         );
-        let tails = draws.iter().filter(|z| z.abs() > 2.0).count() as f64 / n as f64;
-        assert!((tails - 0.0455).abs() < 0.003, "tails {tails}");
+        for (edge, share) in [
+            (1.0, 0.317310507862914),
+            (2.0, 0.0455002638963584),
+            (3.0, 0.00269979606326019),
+            (ziggurat::R, 0.000258032487653901),
+            (4.0, 6.33424836662398e-5),
+        ] {
+            let beyond = draws.iter().filter(|z| z.abs() > edge).count() as f64;
+            let expected = share * n as f64;
+            let sd = (expected * (1.0 - share)).sqrt();
+            assert!(
+                (beyond - expected).abs() < 5.0 * sd,
+                "beyond {edge}: {beyond}, expected {expected}"
+            );
+        }
+        let positive = draws.iter().filter(|z| **z > 0.0).count() as f64;
+        assert!((positive - 0.5 * n as f64).abs() < 5.0 * 0.5 * (n as f64).sqrt());
     }
 }
