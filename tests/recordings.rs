@@ -259,7 +259,7 @@ print(states, "platoon" in meta, meta["platoon"]["format_version"])
         "{}",
         String::from_utf8_lossy(&output.stderr)
     );
-    assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "204 True 2");
+    assert_eq!(String::from_utf8_lossy(&output.stdout).trim(), "204 True 3");
 }
 
 /// An MCAP file with `platoon` metadata of the given format version (none
@@ -337,16 +337,17 @@ fn hand_made(path: &Path, version: Option<&str>, schema: &str) {
 fn newer_formats_and_unknown_schemas_are_named() {
     let dir = tempfile::tempdir().unwrap();
     let newer = dir.path().join("newer.mcap");
-    hand_made(&newer, Some("3"), "platoon.VehicleState");
+    hand_made(&newer, Some("4"), "platoon.VehicleState");
     let output = platoon(&["analyze", path_str(&newer)]);
-    assert_bad_input(&output, "format version 3 is newer than this program's 2");
+    assert_bad_input(&output, "format version 4 is newer than this program's 3");
     let unknown = dir.path().join("unknown.mcap");
     hand_made(&unknown, Some("1"), "other.Thing");
     let output = platoon(&["info", path_str(&unknown)]);
     assert_bad_input(&output, "unknown message schema `other.Thing`");
     // A sane hand-made file reads: one state, a summary with one zstd chunk;
-    // so does one of format 1, whose roster had no law parameters.
-    for version in ["1", "2"] {
+    // so do those of formats 1 (whose roster had no law parameters) and 2
+    // (whose noise was Box-Muller's).
+    for version in ["1", "2", "3"] {
         let fine = dir.path().join(format!("fine-{version}.mcap"));
         hand_made(&fine, Some(version), "platoon.VehicleState");
         let output = platoon(&["info", path_str(&fine)]);

@@ -67,6 +67,8 @@ struct State {
     schemas: HashMap<u16, String>,
     channels: HashMap<u16, Channel>,
     spec: Option<RunSpec>,
+    /// The metadata's `format_version`, once read.
+    format_version: u32,
     messages: u64,
     /// Each vehicle's last state's step, once the spec is known.
     last_step: Vec<Option<u64>>,
@@ -107,6 +109,7 @@ impl RecordingReader {
                 schemas: HashMap::new(),
                 channels: HashMap::new(),
                 spec: None,
+                format_version: 0,
                 messages: 0,
                 last_step: Vec::new(),
                 state_channels: 0,
@@ -134,6 +137,11 @@ impl RecordingReader {
     /// The run the recording holds.
     pub fn spec(&self) -> &RunSpec {
         self.state.spec.as_ref().expect("checked on open")
+    }
+
+    /// The recording's format version ([`crate::FORMAT_VERSION`] or older).
+    pub fn format_version(&self) -> u32 {
+        self.state.format_version
     }
 
     /// Reads one record: Some(message) for a message, None for anything else.
@@ -333,9 +341,10 @@ impl State {
                 }));
             }
             Record::Metadata(metadata) if metadata.name == "platoon" => {
-                let spec = self.parse_spec(&metadata.metadata)?;
+                let (spec, version) = self.parse_spec(&metadata.metadata)?;
                 self.last_step = vec![None; spec.roster.ring.vehicles as usize];
                 self.spec = Some(spec);
+                self.format_version = version;
             }
             Record::Attachment { header, data, .. } if header.name == "launch.toml" => {
                 if let Some(spec) = self.spec.as_mut() {
@@ -350,7 +359,7 @@ impl State {
     fn parse_spec(
         &self,
         map: &std::collections::BTreeMap<String, String>,
-    ) -> Result<RunSpec, RecordingError> {
+    ) -> Result<(RunSpec, u32), RecordingError> {
         let bad = |detail: String| RecordingError::BadMetadata {
             path: self.path.clone(),
             detail,
@@ -358,21 +367,21 @@ impl State {
         let version = map
             .get("format_version")
             .ok_or_else(|| bad("no format_version".into()))?;
-        match version.parse::<u32>() {
-            Ok(v) if v <= FORMAT_VERSION => {}
+        let version = match version.parse::<u32>() {
+            Ok(v) if v <= FORMAT_VERSION => v,
             _ => {
                 return Err(RecordingError::NewerFormat {
                     path: self.path.clone(),
                     found: version.clone(),
                 });
             }
-        }
+        };
         let field = |key: &str| map.get(key).ok_or_else(|| bad(format!("no `{key}`")));
         let scenario: Scenario =
             serde_json::from_str(field("scenario")?).map_err(|e| bad(format!("scenario: {e}")))?;
         let mut roster: serde_json::Value =
             serde_json::from_str(field("roster")?).map_err(|e| bad(format!("roster: {e}")))?;
-        if version.parse::<u32>() == Ok(1) {
+        if version == 1 {
             upgrade_roster(&mut roster, &scenario);
         }
         let roster: Roster =
@@ -385,7 +394,7 @@ impl State {
         };
         // Nothing is sized from the metadata before it is checked.
         spec.check().map_err(bad)?;
-        Ok(spec)
+        Ok((spec, version))
     }
 
     fn inconsistent(&self, detail: String) -> RecordingError {

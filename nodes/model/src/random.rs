@@ -89,8 +89,9 @@ pub fn uniform_hash(seed: u64, words: &[u64]) -> f64 {
 /// ziggurat of Marsaglia and Tsang with 256 layers, its attempt `a` taking
 /// its bits from the [`uniform_hash`] state of `words` followed by `a`
 /// (docs/model.md section 10.7). Nearly every draw is one hash and one
-/// multiplication; the same on every platform, since only the rare wedge
-/// and tail draws call the system's `exp` and `ln`.
+/// multiplication, the same on every platform; the rare wedge and tail
+/// draws call the platform's `exp` and `ln`, as Box-Muller called `ln` and
+/// `cos` at every draw.
 pub fn normal_hash(seed: u64, words: [u64; 3]) -> f64 {
     words
         .iter()
@@ -123,7 +124,7 @@ mod tests {
 
     #[test]
     fn a_normal_draw_inside_its_layer_is_its_point_scaled_to_the_layer() {
-        // Attempt 0 of the words [1, 2, 3]: the layer is the low 8 bits, the
+        // Attempt 0 of the words [1, 2, k]: the layer is the low 8 bits, the
         // point 2u - 1 in [-1, 1); inside the layer's rectangle, that is the
         // draw.
         let inside = (0..100u64)
@@ -137,6 +138,23 @@ mod tests {
         assert!(inside.len() > 90, "{}", inside.len());
         for (k, x) in inside {
             assert_eq!(normal_hash(7, [1, 2, k]).to_bits(), x.to_bits());
+        }
+    }
+
+    #[test]
+    fn normal_draws_of_each_path_keep_their_bits() {
+        // Draws through the fast path, an accepted wedge, a rejected wedge
+        // and the tail, computed by a separate implementation (Python, the
+        // same tables and glibc's exp and ln): a change to any path, its
+        // words or its order changes one of them.
+        for (k, bits) in [
+            (0, 0x3FE6_EB25_ED7A_AA55u64),
+            (35, 0xBFF7_CF78_105A_2B3E),
+            (321, 0x3FF1_1130_E31C_0C0A),
+            (445, 0x400E_11D3_1E86_13CC),
+        ] {
+            let z = normal_hash(1, [9, 4, k]);
+            assert_eq!(z.to_bits(), bits, "draw {k}: {z}");
         }
     }
 
