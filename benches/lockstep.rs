@@ -145,12 +145,13 @@ async fn raw_vehicle_task(session: zenoh::Session, i: u32, steps: u64) -> RawVeh
         forward(
             &session,
             format!("raw/state/{pred}"),
+            None,
             events.clone(),
             |_, p, _| Some((false, decode_step(p))),
         )
         .await
         .unwrap(),
-        forward(&session, "raw/tick".into(), events, |_, p, _| {
+        forward(&session, "raw/tick".into(), None, events, |_, p, _| {
             Some((true, decode_tick(p)))
         })
         .await
@@ -178,7 +179,7 @@ async fn raw_vehicle_task(session: zenoh::Session, i: u32, steps: u64) -> RawVeh
 /// at least `settle`, so remote declarations have arrived), then the lockstep.
 async fn raw_clock(session: &zenoh::Session, steps: u64, settle: Duration) -> f64 {
     let (to_clock, mut inbox) = mpsc::unbounded_channel::<(u32, u64)>();
-    let _states = forward(session, "raw/state/*".into(), to_clock, |_, p, _| {
+    let _states = forward(session, "raw/state/*".into(), None, to_clock, |_, p, _| {
         Some((
             u32::from_le_bytes(p[0..4].try_into().unwrap()),
             u64::from_le_bytes(p[4..12].try_into().unwrap()),

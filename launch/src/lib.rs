@@ -21,7 +21,7 @@ use anyhow::Context;
 use platoon_model::engine::Summary;
 use platoon_model::run::RunSpec;
 use platoon_model::BadInput;
-use platoon_nodes::bus::BusOptions;
+use platoon_nodes::bus::{BusOptions, LocalStates};
 use platoon_nodes::clock::{self, ClockOptions, ClockReport};
 use platoon_nodes::recorder::{self, RecorderReport};
 use platoon_nodes::worker;
@@ -138,7 +138,9 @@ pub async fn launch(
             Some(local)
         }
     };
-    let start = |session: &Session| host_vehicles(&spec, options, endpoint.as_deref(), session);
+    let start = |session: &Session, local: &LocalStates| {
+        host_vehicles(&spec, options, endpoint.as_deref(), session, local)
+    };
     let (report, recording) = lockstep(
         &spec,
         &bus,
@@ -157,13 +159,15 @@ pub async fn launch(
     })
 }
 
-/// Starts the vehicle nodes as `options.hosting` says: tasks on `session`,
-/// or processes that connect to `endpoint`.
+/// Starts the vehicle nodes as `options.hosting` says: tasks on `session`
+/// (their states to the clock and recorder through `local`), or processes
+/// that connect to `endpoint`.
 fn host_vehicles(
     spec: &Arc<RunSpec>,
     options: &LaunchOptions,
     endpoint: Option<&str>,
     session: &Session,
+    local: &LocalStates,
 ) -> anyhow::Result<Nodes> {
     let mut nodes = Nodes::default();
     let n = spec.roster.ring.vehicles;
@@ -172,7 +176,8 @@ fn host_vehicles(
         .collect();
     match (options.hosting, endpoint) {
         (Hosting::Tasks, _) => {
-            let vehicles = host::run(session.clone(), spec.clone(), hosted, None);
+            let local = Some(local.clone());
+            let vehicles = host::run(session.clone(), spec.clone(), hosted, None, local);
             nodes.tasks.push(tokio::spawn(vehicles));
         }
         (Hosting::Workers(k), Some(endpoint)) => {
@@ -235,13 +240,15 @@ impl Nodes {
 /// recording is created first (a path that cannot be written fails before
 /// anything starts), then the session, the nodes that `start` hosts, the
 /// recorder and the clock; at the end every node gets one shared moment to
-/// exit and the session closes, whatever failed.
+/// exit and the session closes, whatever failed. Hosts that `start` puts on
+/// the session deliver their states to the clock and the recorder through
+/// the [`LocalStates`] it is given.
 pub(crate) async fn lockstep(
     spec: &Arc<RunSpec>,
     bus: &BusOptions,
     record: Option<&Path>,
     clock_options: &ClockOptions,
-    start: impl FnOnce(&Session) -> anyhow::Result<Nodes>,
+    start: impl FnOnce(&Session, &LocalStates) -> anyhow::Result<Nodes>,
     progress: impl FnMut(clock::Finished),
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<(ClockReport, Option<RecorderReport>)> {
@@ -253,7 +260,9 @@ pub(crate) async fn lockstep(
         let _ = session.close().await;
         return Err(e);
     }
-    let nodes = match start(&session) {
+    // Observers waited for must hear every state from the first step on.
+    let local = LocalStates::new(clock_options.observers == 0);
+    let nodes = match start(&session, &local) {
         Ok(nodes) => nodes,
         Err(e) => {
             let _ = session.close().await;
@@ -268,13 +277,22 @@ pub(crate) async fn lockstep(
         // The clock's Error or Stop ends it; it needs no cancel of its own.
         let recorder = recorder::run(
             session.clone(),
+            Some(local.clone()),
             spec.clone(),
             writer,
             std::future::pending(),
         );
         tokio::spawn(recorder)
     });
-    let report = clock::run(&session, spec, &clock_options, progress, cancel).await;
+    let report = clock::run(
+        &session,
+        Some(&local),
+        spec,
+        &clock_options,
+        progress,
+        cancel,
+    )
+    .await;
     let recording = match recorder {
         Some(task) => match task.await.context("the recorder task") {
             Ok(Ok(report)) => Ok(Some(report)),

@@ -12,11 +12,13 @@ use platoon_messages::topics;
 use platoon_model::metrics::{Figures, Totals};
 use platoon_model::run::RunSpec;
 use platoon_model::BadInput;
-use platoon_nodes::bus::{lockstep_publisher, zerr, BusOptions};
+use platoon_nodes::bus::{lockstep_publisher, zerr, BusOptions, LocalStates};
 use platoon_nodes::clock::ClockOptions;
 use platoon_nodes::{host, playback, recorder, spec};
 use platoon_recordings::steps::Steps;
-use platoon_recordings::{RecordedMessage, RecordingError, RecordingReader};
+use platoon_recordings::{
+    RecordedMessage, RecordingError, RecordingReader, FORMAT_VERSION, ZIGGURAT_NOISE_FORMAT,
+};
 use tokio::sync::mpsc;
 use zenoh::key_expr::KeyExpr;
 use zenoh::Session;
@@ -191,6 +193,30 @@ pub struct LiveOutcome {
     pub recording: Option<recorder::RecorderReport>,
 }
 
+/// Refuses live human drivers (`live`, ids below N) of a noisy recording
+/// made in a format before the ziggurat's noise: they would draw other
+/// noise than they were recorded with (docs/model.md section 10.7).
+fn same_noise(format: u32, recorded: &RunSpec, live: &[u32]) -> Result<(), BadInput> {
+    if format >= ZIGGURAT_NOISE_FORMAT || recorded.scenario.noise == 0.0 {
+        return Ok(());
+    }
+    let humans: Vec<u32> = live
+        .iter()
+        .copied()
+        .filter(|&id| !recorded.roster.vehicles[id as usize].role.is_cav())
+        .collect();
+    if humans.is_empty() {
+        return Ok(());
+    }
+    Err(BadInput(format!(
+        "--live {}: human drivers of a recording of format {format}, whose driver \
+         noise was drawn by Box-Muller, cannot replay it: this program draws the \
+         noise by the ziggurat (format {FORMAT_VERSION}). Replay its CAVs live, \
+         or record the run again",
+        crate::format_vehicles(&humans)
+    )))
+}
+
 /// Runs `live` vehicles of the recording at `path` live (with `sets`),
 /// every other vehicle played back, on one session in lockstep.
 pub async fn replay_live(
@@ -202,7 +228,9 @@ pub async fn replay_live(
     progress: impl FnMut(platoon_nodes::clock::Finished),
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<LiveOutcome> {
-    let recorded = RecordingReader::open(path)?.spec().clone();
+    let reader = RecordingReader::open(path)?;
+    let (recorded, format) = (reader.spec().clone(), reader.format_version());
+    drop(reader);
     // Every message is checked before anything starts: an inconsistent
     // file is a clear error, not a run that stalls where the playback
     // reaches it. A truncated one plays up to its cut.
@@ -218,10 +246,11 @@ pub async fn replay_live(
             "--live {bad}: the recording's vehicle ids are below {n}"
         )));
     }
+    same_noise(format, &recorded, &live)?;
     let scenario = recorded.scenario.replayed(sets)?;
     let run = format!("{}-live", recorded.run);
     let spec = Arc::new(RunSpec::new(run, scenario, recorded.launch_file.clone()));
-    let start = |session: &Session| {
+    let start = |session: &Session, local: &LocalStates| {
         let mut nodes = Nodes::default();
         let played: Vec<u32> = (0..n).filter(|id| !live.contains(id)).collect();
         let (steps_in, steps_out) = mpsc::channel(64);
@@ -242,7 +271,13 @@ pub async fn replay_live(
         });
         let playback = playback::run(session.clone(), spec.clone(), played, steps_out);
         nodes.tasks.push(tokio::spawn(playback));
-        let vehicles = host::run(session.clone(), spec.clone(), live.clone(), None);
+        let vehicles = host::run(
+            session.clone(),
+            spec.clone(),
+            live.clone(),
+            None,
+            Some(local.clone()),
+        );
         nodes.tasks.push(tokio::spawn(vehicles));
         Ok(nodes)
     };
@@ -263,4 +298,34 @@ pub async fn replay_live(
         summary: report.summary,
         recording,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use platoon_model::scenario::Scenario;
+
+    #[test]
+    fn live_humans_of_a_noisy_recording_from_before_the_ziggurat_are_refused() {
+        let spec = |noise: &str| {
+            let mut scenario = Scenario::default();
+            scenario.assign(&format!("noise={noise}")).unwrap();
+            scenario.validate().unwrap();
+            RunSpec::new("r", scenario, "")
+        };
+        let noisy = spec("0.3");
+        let vehicles = &noisy.roster.vehicles;
+        let human = vehicles.iter().find(|v| !v.role.is_cav()).unwrap().id;
+        let cav = vehicles.iter().find(|v| v.role.is_cav()).unwrap().id;
+        let refused = same_noise(2, &noisy, &[cav, human]).unwrap_err();
+        assert!(
+            refused
+                .to_string()
+                .starts_with(&format!("--live {human}: human drivers")),
+            "{refused}"
+        );
+        assert!(same_noise(2, &noisy, &[cav]).is_ok());
+        assert!(same_noise(ZIGGURAT_NOISE_FORMAT, &noisy, &[human]).is_ok());
+        assert!(same_noise(2, &spec("0"), &[human]).is_ok());
+    }
 }

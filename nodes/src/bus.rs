@@ -1,11 +1,15 @@
 //! Zenoh session set-up, written once for every node and the launcher.
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, PoisonError, RwLock, Weak};
 
 use anyhow::Context;
 use tokio::sync::mpsc::UnboundedSender;
+use zenoh::matching::{MatchingListener, MatchingStatus};
+use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
-use zenoh::sample::{Sample, SampleKind};
+use zenoh::sample::{Locality, Sample, SampleKind};
 use zenoh::{Config, Session};
 
 use crate::ClockId;
@@ -263,11 +267,123 @@ pub async fn lockstep_publisher(
     session: &Session,
     key: String,
 ) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    lockstep_publisher_to(session, key, Locality::Any).await
+}
+
+/// [`lockstep_publisher`] to `destination` only.
+pub(crate) async fn lockstep_publisher_to(
+    session: &Session,
+    key: String,
+    destination: Locality,
+) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
     session
         .declare_publisher(key)
         .congestion_control(CongestionControl::Block)
+        .allowed_destination(destination)
         .await
         .map_err(zerr)
+}
+
+/// What a subscription's callback is given: a sample's key, payload and
+/// clock identity.
+type Handler = dyn Fn(&str, &[u8], Option<ClockId>) + Send + Sync;
+
+/// The states that hosts on a session publish, handed straight to the same
+/// session's subscribers to them (the clock and the recorder of `launch`
+/// and `replay` share the hosts' session in `tasks`). Zenoh's own delivery
+/// inside a session builds a `Sample` and runs its dispatch for each
+/// subscriber: at every step, N times each on the lockstep's thread. A host
+/// given these publishes its states to other sessions only, and calls the
+/// subscribers here, with the key and bytes it publishes, on the thread
+/// where Zenoh would have called them. States from other sessions still
+/// come through Zenoh.
+///
+/// A run whose every vehicle is on such a host, with no external vehicle
+/// and no observer waited for ([`LocalStates::new`]), has no node in other
+/// sessions that must hear its states. Its host then puts them on Zenoh
+/// only while another session subscribes to them ([`StatesWatched`]): the
+/// routing of N puts a step, to nobody, was most of the lockstep's time in
+/// `tasks` at 10 000 vehicles. A tool that subscribes during the run hears
+/// the states from a moment after its subscription reaches the session.
+#[derive(Clone, Default)]
+pub struct LocalStates {
+    handlers: Arc<RwLock<Vec<Weak<Handler>>>>,
+    on_demand: bool,
+}
+
+impl LocalStates {
+    /// States for this session's subscribers; with `on_demand`, to other
+    /// sessions only while they subscribe, for a host of the whole run.
+    pub fn new(on_demand: bool) -> LocalStates {
+        LocalStates {
+            on_demand,
+            ..LocalStates::default()
+        }
+    }
+
+    /// Whether a host of the whole run puts its states on Zenoh only while
+    /// another session subscribes to them.
+    pub(crate) fn on_demand(&self) -> bool {
+        self.on_demand
+    }
+
+    /// Hands a state (`key`, `payload`) to every subscriber still there.
+    pub(crate) fn deliver(&self, key: &str, payload: &[u8]) {
+        let handlers = self.handlers.read().unwrap_or_else(PoisonError::into_inner);
+        for handler in handlers.iter().filter_map(Weak::upgrade) {
+            handler(key, payload, None);
+        }
+    }
+
+    /// Adds a subscriber, for as long as its subscription holds `handler`.
+    fn listen(&self, handler: &Arc<Handler>) {
+        let mut handlers = self
+            .handlers
+            .write()
+            .unwrap_or_else(PoisonError::into_inner);
+        handlers.retain(|handler| handler.strong_count() > 0);
+        handlers.push(Arc::downgrade(handler));
+    }
+}
+
+/// Whether any other session subscribes to a state of a run: a publisher on
+/// all its state keys (`platoon/<run>/vehicle/*/state`), to other sessions
+/// only, that never publishes, and its matching listener, which Zenoh tells
+/// of each change once the subscription or its end reaches this session.
+pub(crate) struct StatesWatched {
+    watched: Arc<AtomicBool>,
+    _listener: MatchingListener<()>,
+    _publisher: Publisher<'static>,
+}
+
+impl StatesWatched {
+    /// Watches the subscribers to `run`'s states on other sessions.
+    pub(crate) async fn new(session: &Session, run: &str) -> anyhow::Result<StatesWatched> {
+        let key = platoon_messages::topics::all_vehicle_states(run);
+        let publisher = lockstep_publisher_to(session, key, Locality::Remote).await?;
+        let watched = Arc::new(AtomicBool::new(false));
+        // Declaring the listener tells it the status at once if it matches.
+        let listener = {
+            let watched = watched.clone();
+            publisher
+                .matching_listener()
+                .callback(move |status: MatchingStatus| {
+                    watched.store(status.matching(), Ordering::Release)
+                })
+                .await
+                .map_err(zerr)?
+        };
+        Ok(StatesWatched {
+            watched,
+            _listener: listener,
+            _publisher: publisher,
+        })
+    }
+
+    /// Whether another session subscribes now.
+    pub(crate) fn now(&self) -> bool {
+        self.watched.load(Ordering::Acquire)
+    }
 }
 
 /// Runs a node's callback and keeps a panic (a bug) inside it: unwinding
@@ -289,14 +405,30 @@ pub async fn on_sample(
     key: String,
     handle: impl Fn(&str, &[u8], Option<ClockId>) + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    on_sample_and_local(session, key, None, handle).await
+}
+
+/// [`on_sample`], and with `local` also the states that hosts on this
+/// session publish ([`LocalStates`]), while the subscription lasts.
+pub async fn on_sample_and_local(
+    session: &Session,
+    key: String,
+    local: Option<&LocalStates>,
+    handle: impl Fn(&str, &[u8], Option<ClockId>) + Send + Sync + 'static,
+) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
+    let handle: Arc<Handler> = Arc::new(move |key: &str, payload: &[u8], from| {
+        contain(key, || handle(key, payload, from))
+    });
+    if let Some(local) = local {
+        local.listen(&handle);
+    }
     session
         .declare_subscriber(key)
         .callback(move |sample: Sample| {
             let payload = sample.payload().to_bytes();
             let attachment = sample.attachment().map(|bytes| bytes.to_bytes());
             let from = crate::clock_id(attachment.as_deref());
-            let key = sample.key_expr().as_str();
-            contain(key, || handle(key, &payload, from));
+            handle(sample.key_expr().as_str(), &payload, from);
         })
         .await
         .map_err(zerr)
@@ -304,13 +436,16 @@ pub async fn on_sample(
 
 /// Subscribes to `key`, forwarding each sample (key, payload, clock) into
 /// `events` through `map`, for nodes that do their work in a task.
+/// With `local`, the states hosts on this session publish too
+/// ([`LocalStates`]).
 pub async fn forward<E: Send + 'static>(
     session: &Session,
     key: String,
+    local: Option<&LocalStates>,
     events: UnboundedSender<E>,
     map: impl Fn(&str, &[u8], Option<ClockId>) -> Option<E> + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
-    on_sample(session, key, move |key, payload, from| {
+    on_sample_and_local(session, key, local, move |key, payload, from| {
         if let Some(event) = map(key, payload, from) {
             // A closed channel means the node is done: nothing to deliver.
             let _ = events.send(event);
@@ -325,6 +460,7 @@ pub async fn forward<E: Send + 'static>(
 pub async fn forward_decoded<T, E>(
     session: &Session,
     key: String,
+    local: Option<&LocalStates>,
     events: UnboundedSender<E>,
     event: impl Fn(T, Option<ClockId>) -> Option<E> + Send + Sync + 'static,
     malformed: fn(&str, String) -> E,
@@ -333,15 +469,12 @@ where
     T: serde::de::DeserializeOwned,
     E: Send + 'static,
 {
-    forward(
-        session,
-        key,
-        events,
-        move |key, payload, from| match platoon_messages::codec::decode::<T>(payload) {
+    forward(session, key, local, events, move |key, payload, from| {
+        match platoon_messages::codec::decode::<T>(payload) {
             Ok(message) => event(message, from),
             Err(e) => Some(malformed(key, e.to_string())),
-        },
-    )
+        }
+    })
     .await
 }
 
@@ -385,6 +518,72 @@ pub(crate) async fn on_presence(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Polls `watched` for up to 10 s until it says `expected`.
+    async fn until(watched: &StatesWatched, expected: bool) -> bool {
+        for _ in 0..1000 {
+            if watched.now() == expected {
+                return true;
+            }
+            tokio::time::sleep(std::time::Duration::from_millis(10)).await;
+        }
+        false
+    }
+
+    #[test]
+    fn the_states_are_watched_while_another_session_subscribes_to_one() {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+            .unwrap();
+        runtime.block_on(async {
+            let port = std::net::TcpListener::bind("127.0.0.1:0")
+                .unwrap()
+                .local_addr()
+                .unwrap()
+                .port();
+            let endpoint = format!("tcp/127.0.0.1:{port}");
+            let launcher = BusOptions {
+                mode: Some("router".into()),
+                listen: vec![endpoint.clone()],
+                ..BusOptions::default()
+            };
+            let launcher = launcher.open().await.unwrap();
+            let watched = StatesWatched::new(&launcher, "w").await.unwrap();
+            assert!(!watched.now());
+            // The session's own subscribers hear the states directly, so
+            // they do not count; nor does another run's or topic's reader.
+            let tool = BusOptions {
+                mode: Some("client".into()),
+                connect: vec![endpoint],
+                ..BusOptions::default()
+            };
+            let tool = tool.open().await.unwrap();
+            let _own = launcher
+                .declare_subscriber("platoon/w/vehicle/*/state")
+                .await
+                .unwrap();
+            let _other_run = tool
+                .declare_subscriber("platoon/x/vehicle/3/state")
+                .await
+                .unwrap();
+            let _clock = tool.declare_subscriber("platoon/w/clock").await.unwrap();
+            tokio::time::sleep(std::time::Duration::from_millis(300)).await;
+            assert!(!watched.now());
+            let reader = tool
+                .declare_subscriber("platoon/w/vehicle/3/state")
+                .await
+                .unwrap();
+            assert!(until(&watched, true).await, "a reader of vehicle 3");
+            drop(reader);
+            assert!(until(&watched, false).await, "the reader gone");
+            let everything = tool.declare_subscriber("platoon/**").await.unwrap();
+            assert!(until(&watched, true).await, "a reader of everything");
+            drop(everything);
+            tool.close().await.unwrap();
+            launcher.close().await.unwrap();
+        });
+    }
 
     fn file(text: &str) -> (tempfile::TempDir, PathBuf) {
         let dir = tempfile::tempdir().unwrap();

@@ -19,7 +19,7 @@ use tokio::sync::mpsc;
 use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
-use crate::bus::{forward, forward_decoded, lockstep_publisher, on_presence, zerr};
+use crate::bus::{forward, forward_decoded, lockstep_publisher, on_presence, zerr, LocalStates};
 use crate::{vehicle_node, ClockId, Malformed, RECORDER_NODE};
 
 /// How patient the clock is.
@@ -105,12 +105,15 @@ pub struct Finished<'a> {
     pub metrics: &'a Metrics,
 }
 
-/// Runs the clock of `spec` on `session`. `progress` is told every finished
-/// step; `cancel` (a signal, whose name it gives) aborts the run. A failure once the clock is on
-/// the bus (in the handshake or a step) is told to every node
-/// (`Control::Error`) before the error returns.
+/// Runs the clock of `spec` on `session`, hearing the states of the hosts
+/// on that session through `local` if they deliver there. `progress` is
+/// told every finished step; `cancel` (a signal, whose name it gives)
+/// aborts the run. A failure once the clock is on the bus (in the
+/// handshake or a step) is told to every node (`Control::Error`) before
+/// the error returns.
 pub async fn run(
     session: &Session,
+    local: Option<&LocalStates>,
     spec: &RunSpec,
     options: &ClockOptions,
     mut progress: impl FnMut(Finished),
@@ -120,7 +123,7 @@ pub async fn run(
     let id: ClockId = session.zid().to_le_bytes();
     let _roster = crate::spec::serve(session, spec).await?;
     let (events, inbox) = mpsc::unbounded_channel();
-    let _listening = listen(session, run, id, events).await?;
+    let _listening = listen(session, local, run, id, events).await?;
     let _token = session
         .liveliness()
         .declare_token(topics::alive(run, "clock"))
@@ -181,6 +184,7 @@ pub async fn has_a_clock(session: &Session, run: &str) -> anyhow::Result<bool> {
 /// nodes, all into `events`.
 async fn listen(
     session: &Session,
+    local: Option<&LocalStates>,
     run: &str,
     id: ClockId,
     events: mpsc::UnboundedSender<Event>,
@@ -192,6 +196,7 @@ async fn listen(
     let states = forward_decoded(
         session,
         topics::all_vehicle_states(run),
+        local,
         events.clone(),
         |state, _| Some(Event::State(state)),
         malformed,
@@ -200,6 +205,7 @@ async fn listen(
     let ready = forward_decoded(
         session,
         topics::ready(run),
+        None,
         events.clone(),
         |ready: Ready, _| Some(Event::Ready(ready.node)),
         malformed,
@@ -210,6 +216,7 @@ async fn listen(
     let failures = forward(
         session,
         topics::control(run),
+        None,
         events.clone(),
         move |key, payload, from| match codec::decode::<Control>(payload) {
             Ok(Control::Error { message }) if from == Some(id) => Some(Event::Failed(message)),

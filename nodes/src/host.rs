@@ -32,9 +32,12 @@ use platoon_model::run::RunSpec;
 use platoon_model::Kinematics;
 use tokio::sync::watch;
 use zenoh::pubsub::Publisher;
+use zenoh::sample::Locality;
 use zenoh::{Session, Wait};
 
-use crate::bus::{lockstep_publisher, on_departure, on_sample};
+use crate::bus::{
+    lockstep_publisher, lockstep_publisher_to, on_departure, on_sample, LocalStates, StatesWatched,
+};
 use crate::vehicle::{Shared, Vehicle};
 use crate::{declare_presence, end_once, vehicle_node, ClockId, Ended, Follow, Malformed};
 
@@ -322,6 +325,12 @@ struct Node {
     /// its route (a `put` on the session matched the key against every
     /// resource, N of them, each time).
     publishers: Vec<Publisher<'static>>,
+    /// The clock and recorder on this session, which then hear the states
+    /// from here rather than from Zenoh ([`LocalStates`]).
+    local: Option<LocalStates>,
+    /// For a host of the whole run with its states on demand, whether
+    /// another session subscribes to them; without, they always go out.
+    watched: Option<StatesWatched>,
     /// Each hosted external vehicle's observation publisher, by index.
     observers: BTreeMap<usize, Publisher<'static>>,
     ready: Publisher<'static>,
@@ -422,7 +431,14 @@ impl Node {
             error.wait()?;
         }
         for (i, state) in &answer.states {
-            self.publishers[*i].put(codec::encode(state)).wait()?;
+            let publisher = &self.publishers[*i];
+            let payload = codec::encode(state);
+            if let Some(local) = &self.local {
+                local.deliver(publisher.key_expr().as_str(), &payload);
+            }
+            if self.watched.as_ref().is_none_or(StatesWatched::now) {
+                publisher.put(payload).wait()?;
+            }
         }
         for &i in &answer.ready {
             self.ready.put(self.ready_messages[i].clone()).wait()?;
@@ -436,20 +452,35 @@ impl Node {
 /// every hosted vehicle's. With `silence`, a host that has heard its clock
 /// and then hears nothing from it for that long leaves the run: its link to
 /// the clock is gone though Zenoh may not say so (a link cut mid-run: Zenoh
-/// then waits for TCP to give up, minutes later).
+/// then waits for TCP to give up, minutes later). With `local`, the states
+/// go to the session's own subscribers through it, and to other sessions
+/// through Zenoh ([`LocalStates`]).
 pub async fn run(
     session: Session,
     spec: Arc<RunSpec>,
     ids: Vec<u32>,
     silence: Option<Duration>,
+    local: Option<LocalStates>,
 ) -> anyhow::Result<Ended> {
     let run = spec.run.clone();
     let host = Host::new(spec, &ids)?;
+    let whole_run = ids.len() == host.readers.len() && host.external.is_empty();
+    let watched = match &local {
+        Some(local) if local.on_demand() && whole_run => {
+            Some(StatesWatched::new(&session, &run).await?)
+        }
+        _ => None,
+    };
     let outside = host.outside_reads();
     let external = host.external.clone();
+    let destination = match local {
+        Some(_) => Locality::Remote,
+        None => Locality::Any,
+    };
     let mut publishers = Vec::with_capacity(ids.len());
     for &id in &ids {
-        publishers.push(lockstep_publisher(&session, topics::vehicle_state(&run, id)).await?);
+        let key = topics::vehicle_state(&run, id);
+        publishers.push(lockstep_publisher_to(&session, key, destination).await?);
     }
     let mut observers = BTreeMap::new();
     for (&id, &i) in &external {
@@ -467,6 +498,8 @@ pub async fn run(
     let node = Arc::new(Node {
         host: Mutex::new(host),
         publishers,
+        local,
+        watched,
         observers,
         ready: lockstep_publisher(&session, topics::ready(&run)).await?,
         control,

@@ -55,6 +55,7 @@ pub async fn watch(
     let _states = forward_decoded(
         session,
         topics::all_vehicle_states(run),
+        None,
         events.clone(),
         |state, _| Some(Event::State(state)),
         malformed,
@@ -63,6 +64,7 @@ pub async fn watch(
     let _ticks = forward_decoded(
         session,
         topics::clock(run),
+        None,
         events.clone(),
         |_: Tick, from| Some(Event::Tick(from)),
         malformed,
@@ -71,6 +73,7 @@ pub async fn watch(
     let _control = forward_decoded(
         session,
         topics::control(run),
+        None,
         events.clone(),
         |control, from| Some(Event::Control(control, from)),
         malformed,

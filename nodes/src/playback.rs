@@ -44,8 +44,8 @@ pub async fn run(
         })
     };
     let mut follow = Follow::default();
-    let _clock = forward(&session, topics::clock(run), events.clone(), decode).await?;
-    let _control = forward(&session, topics::control(run), events, decode).await?;
+    let _clock = forward(&session, topics::clock(run), None, events.clone(), decode).await?;
+    let _control = forward(&session, topics::control(run), None, events, decode).await?;
     let mut publishers = Vec::new();
     for &id in &ids {
         publishers.push(lockstep_publisher(&session, topics::vehicle_state(run, id)).await?);

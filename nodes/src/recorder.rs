@@ -29,7 +29,7 @@ use tokio::sync::{oneshot, watch};
 use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
 
-use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
+use crate::bus::{lockstep_publisher, on_departure, on_sample_and_local, zerr, LocalStates};
 use crate::{ClockId, Ended, Follow, Malformed, RECORDER_NODE};
 
 /// What the recorder wrote.
@@ -481,11 +481,13 @@ async fn wait_for_end(
 }
 
 /// Records run `spec` into `writer` (created first, so that a path that
-/// cannot be written fails before the run starts) until the run ends;
-/// `cancel` (a signal to a recorder started by hand, whose name it gives)
-/// finishes the file at once.
+/// cannot be written fails before the run starts) until the run ends,
+/// hearing the states of the hosts on `session` through `local` if they
+/// deliver there; `cancel` (a signal to a recorder started by hand, whose
+/// name it gives) finishes the file at once.
 pub async fn run(
     session: Session,
+    local: Option<LocalStates>,
     spec: Arc<RunSpec>,
     writer: RecordingWriter,
     cancel: impl std::future::Future<Output = String>,
@@ -510,9 +512,10 @@ pub async fn run(
     });
     let all = {
         let node = node.clone();
-        on_sample(
+        on_sample_and_local(
             &session,
             topics::run_all(&run),
+            local.as_ref(),
             move |key, payload, from| node.deliver(key, payload, from),
         )
         .await?

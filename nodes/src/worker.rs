@@ -24,7 +24,7 @@ pub async fn run(
             spec.run
         );
     }
-    crate::host::run(session, spec, ids, silence).await
+    crate::host::run(session, spec, ids, silence, None).await
 }
 
 /// The vehicles of worker `index` of `workers`: a contiguous share, so most

@@ -149,6 +149,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                 let stopped = crate::signals::stopped();
                 let report = clock::run(
                     &session,
+                    None,
                     &spec,
                     &options,
                     |done| progress.set(done.step),
@@ -168,7 +169,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             Node::Vehicle { id, common } => {
                 let (session, spec) = join_as(&common, true).await?;
                 let silence = Some(super::launch::timeout("patience", common.patience)?);
-                let vehicle = host::run(session.clone(), spec, vec![id], silence);
+                let vehicle = host::run(session.clone(), spec, vec![id], silence, None);
                 let ended = until_stopped(&session, vehicle);
                 finish(ended.await?)
             }
@@ -189,7 +190,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                 let (session, spec) = join_as(&common, false).await?;
                 let writer = platoon_recordings::RecordingWriter::create(&out, &spec)?;
                 let stopped = crate::signals::stopped();
-                let report = recorder::run(session, spec, writer, stopped).await?;
+                let report = recorder::run(session, None, spec, writer, stopped).await?;
                 eprintln!(
                     "recording: {} ({} messages)",
                     report.path.display(),
