@@ -11,6 +11,7 @@ use anyhow::bail;
 use platoon_messages::topics;
 use platoon_model::metrics::{Figures, Totals};
 use platoon_model::run::RunSpec;
+use platoon_model::scenario::Scenario;
 use platoon_model::BadInput;
 use platoon_nodes::bus::{lockstep_publisher, zerr, BusOptions, LocalStates};
 use platoon_nodes::clock::ClockOptions;
@@ -193,17 +194,24 @@ pub struct LiveOutcome {
     pub recording: Option<recorder::RecorderReport>,
 }
 
-/// Refuses live human drivers (`live`, ids below N) of a noisy recording
-/// made in a format before the ziggurat's noise: they would draw other
-/// noise than they were recorded with (docs/model.md section 10.7).
-fn same_noise(format: u32, recorded: &RunSpec, live: &[u32]) -> Result<(), BadInput> {
-    if format >= ZIGGURAT_NOISE_FORMAT || recorded.scenario.noise == 0.0 {
+/// Refuses live human drivers (`live`, ids below N, none external) of a
+/// recording made in a format before the ziggurat's noise, when the
+/// replayed `scenario` has noise: they would draw other noise than they
+/// were recorded with (docs/model.md section 10.7).
+fn same_noise(
+    format: u32,
+    scenario: &Scenario,
+    recorded: &RunSpec,
+    live: &[u32],
+) -> Result<(), BadInput> {
+    if format >= ZIGGURAT_NOISE_FORMAT || scenario.noise == 0.0 {
         return Ok(());
     }
     let humans: Vec<u32> = live
         .iter()
         .copied()
         .filter(|&id| !recorded.roster.vehicles[id as usize].role.is_cav())
+        .filter(|id| !scenario.external.contains(id))
         .collect();
     if humans.is_empty() {
         return Ok(());
@@ -246,8 +254,8 @@ pub async fn replay_live(
             "--live {bad}: the recording's vehicle ids are below {n}"
         )));
     }
-    same_noise(format, &recorded, &live)?;
     let scenario = recorded.scenario.replayed(sets)?;
+    same_noise(format, &scenario, &recorded, &live)?;
     let run = format!("{}-live", recorded.run);
     let spec = Arc::new(RunSpec::new(run, scenario, recorded.launch_file.clone()));
     let start = |session: &Session, local: &LocalStates| {
@@ -303,7 +311,6 @@ pub async fn replay_live(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use platoon_model::scenario::Scenario;
 
     #[test]
     fn live_humans_of_a_noisy_recording_from_before_the_ziggurat_are_refused() {
@@ -317,15 +324,22 @@ mod tests {
         let vehicles = &noisy.roster.vehicles;
         let human = vehicles.iter().find(|v| !v.role.is_cav()).unwrap().id;
         let cav = vehicles.iter().find(|v| v.role.is_cav()).unwrap().id;
-        let refused = same_noise(2, &noisy, &[cav, human]).unwrap_err();
+        let check =
+            |format, spec: &RunSpec, live: &[u32]| same_noise(format, &spec.scenario, spec, live);
+        let refused = check(2, &noisy, &[cav, human]).unwrap_err();
         assert!(
             refused
                 .to_string()
                 .starts_with(&format!("--live {human}: human drivers")),
             "{refused}"
         );
-        assert!(same_noise(2, &noisy, &[cav]).is_ok());
-        assert!(same_noise(ZIGGURAT_NOISE_FORMAT, &noisy, &[human]).is_ok());
-        assert!(same_noise(2, &spec("0"), &[human]).is_ok());
+        assert!(check(2, &noisy, &[cav]).is_ok());
+        assert!(check(ZIGGURAT_NOISE_FORMAT, &noisy, &[human]).is_ok());
+        assert!(check(2, &spec("0"), &[human]).is_ok());
+        // Replayed without noise, or with the human driven from outside.
+        assert!(same_noise(2, &spec("0").scenario, &noisy, &[human]).is_ok());
+        let mut external = noisy.scenario.clone();
+        external.external = vec![human];
+        assert!(same_noise(2, &external, &noisy, &[human]).is_ok());
     }
 }

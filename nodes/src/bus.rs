@@ -288,9 +288,11 @@ pub(crate) async fn lockstep_publisher_to(
 /// clock identity.
 type Handler = dyn Fn(&str, &[u8], Option<ClockId>) + Send + Sync;
 
-/// The states that hosts on a session publish, handed straight to the same
-/// session's subscribers to them (the clock and the recorder of `launch`
-/// and `replay` share the hosts' session in `tasks`). Zenoh's own delivery
+/// The states that hosts on a session publish, handed straight to the
+/// subscribers to them registered here (the clock and the recorder of
+/// `launch` and `replay`, which share the hosts' session in `tasks`; a
+/// subscriber not registered hears nothing from these hosts, and one that
+/// is must subscribe to state keys). Zenoh's own delivery
 /// inside a session builds a `Sample` and runs its dispatch for each
 /// subscriber: at every step, N times each on the lockstep's thread. A host
 /// given these publishes its states to other sessions only, and calls the
@@ -304,7 +306,8 @@ type Handler = dyn Fn(&str, &[u8], Option<ClockId>) + Send + Sync;
 /// only while another session subscribes to them ([`StatesWatched`]): the
 /// routing of N puts a step, to nobody, was most of the lockstep's time in
 /// `tasks` at 10 000 vehicles. A tool that subscribes during the run hears
-/// the states from a moment after its subscription reaches the session.
+/// the states from a moment after its subscription reaches the session
+/// (Zenoh tells the matching listener from a task of its own).
 #[derive(Clone, Default)]
 pub struct LocalStates {
     handlers: Arc<RwLock<Vec<Weak<Handler>>>>,

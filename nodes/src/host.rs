@@ -4,9 +4,11 @@
 //!
 //! The host subscribes once to the clock and to run control, and once to
 //! each vehicle outside it that one of its vehicles reads. A state one of
-//! its own vehicles publishes goes to the bus (for the clock, the recorder
-//! and other hosts) and straight to the hosted vehicles that read it, as
-//! Zenoh itself would deliver it inside one session, without its routing.
+//! its own vehicles publishes goes to the bus (for other hosts and tools;
+//! in `tasks`, only while another session subscribes, see
+//! [`crate::bus::LocalStates`]), to the clock and recorder of its session,
+//! and straight to the hosted vehicles that read it, as Zenoh itself would
+//! deliver it inside one session, without its routing.
 //! So a step costs the same per vehicle at any N: with a subscription per
 //! vehicle and topic, every publication was matched against all of them
 //! (about 4 N), and `tasks` slowed down as N² from about 1 000 vehicles.
@@ -433,11 +435,16 @@ impl Node {
         for (i, state) in &answer.states {
             let publisher = &self.publishers[*i];
             let payload = codec::encode(state);
-            if let Some(local) = &self.local {
-                local.deliver(publisher.key_expr().as_str(), &payload);
-            }
-            if self.watched.as_ref().is_none_or(StatesWatched::now) {
-                publisher.put(payload).wait()?;
+            let remote = self.watched.as_ref().is_none_or(StatesWatched::now);
+            // Other sessions first, then this one's, as Zenoh orders them.
+            match &self.local {
+                None => publisher.put(payload).wait()?,
+                Some(local) => {
+                    if remote {
+                        publisher.put(payload.clone()).wait()?;
+                    }
+                    local.deliver(publisher.key_expr().as_str(), &payload);
+                }
             }
         }
         for &i in &answer.ready {
@@ -453,8 +460,10 @@ impl Node {
 /// and then hears nothing from it for that long leaves the run: its link to
 /// the clock is gone though Zenoh may not say so (a link cut mid-run: Zenoh
 /// then waits for TCP to give up, minutes later). With `local`, the states
-/// go to the session's own subscribers through it, and to other sessions
-/// through Zenoh ([`LocalStates`]).
+/// go to the subscribers registered there, and to other sessions through
+/// Zenoh: always, or with `local`'s states on demand, for a host of every
+/// vehicle and no external one, only while one of them subscribes
+/// ([`LocalStates`]).
 pub async fn run(
     session: Session,
     spec: Arc<RunSpec>,
