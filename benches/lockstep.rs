@@ -15,7 +15,9 @@ use std::time::{Duration, Instant};
 use platoon_launch::{Hosting, LaunchOptions};
 use platoon_model::run::RunSpec;
 use platoon_model::scenario::Scenario;
-use platoon_nodes::bus::{forward, lockstep_publisher, on_sample, BusOptions, ONE_THREAD_RUNTIME};
+use platoon_nodes::bus::{
+    forward, free_loopback_port, lockstep_publisher, on_sample, BusOptions, ONE_THREAD_RUNTIME,
+};
 use platoon_nodes::clock::ClockOptions;
 use tokio::sync::mpsc;
 
@@ -234,12 +236,7 @@ async fn raw_shared(steps: u64, style: Style) -> f64 {
 /// The raw exchange with the vehicles in a second process on `sessions`
 /// client sessions, the clock on a router session here.
 async fn raw_remote(steps: u64, sessions: usize, processes: u32, style: Style) -> f64 {
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let endpoint = format!("tcp/127.0.0.1:{port}");
+    let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
     let bus = BusOptions {
         mode: Some("router".into()),
         listen: vec![endpoint.clone()],

@@ -21,7 +21,7 @@ use anyhow::Context;
 use platoon_model::engine::Summary;
 use platoon_model::run::RunSpec;
 use platoon_model::BadInput;
-use platoon_nodes::bus::{BusOptions, LocalStates};
+use platoon_nodes::bus::{free_loopback_port, BusOptions, LocalStates};
 use platoon_nodes::clock::{self, ClockOptions, ClockReport};
 use platoon_nodes::recorder::{self, RecorderReport};
 use platoon_nodes::worker;
@@ -102,13 +102,6 @@ pub struct Outcome {
     pub malformed: u64,
 }
 
-/// A free TCP port on the loopback interface.
-fn free_port() -> anyhow::Result<u16> {
-    let listener =
-        std::net::TcpListener::bind("127.0.0.1:0").context("finding a free loopback port")?;
-    Ok(listener.local_addr()?.port())
-}
-
 /// The protocol of the launcher's link to its child processes: TLS when
 /// the launcher's configuration listens on TLS (a secured run's children
 /// must not be reachable over plain TCP), else TCP.
@@ -133,7 +126,11 @@ pub async fn launch(
         Hosting::Tasks => None,
         Hosting::Workers(_) | Hosting::Processes => {
             bus.mode = Some("router".into());
-            let local = format!("{}/127.0.0.1:{}", local_protocol(&bus)?, free_port()?);
+            let local = format!(
+                "{}/127.0.0.1:{}",
+                local_protocol(&bus)?,
+                free_loopback_port()?
+            );
             bus.listen.push(local.clone());
             Some(local)
         }

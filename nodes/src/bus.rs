@@ -261,6 +261,14 @@ fn given_endpoints(path: &std::path::Path) -> anyhow::Result<Given> {
     })
 }
 
+/// A free TCP port on the loopback interface, for a router the launcher's
+/// children (or a test's sessions) connect to.
+pub fn free_loopback_port() -> anyhow::Result<u16> {
+    let listener =
+        std::net::TcpListener::bind("127.0.0.1:0").context("finding a free loopback port")?;
+    Ok(listener.local_addr()?.port())
+}
+
 /// Declares a publisher for the lockstep: never drops (blocking congestion
 /// control; delivery is reliable by default).
 pub async fn lockstep_publisher(
@@ -540,12 +548,7 @@ mod tests {
             .build()
             .unwrap();
         runtime.block_on(async {
-            let port = std::net::TcpListener::bind("127.0.0.1:0")
-                .unwrap()
-                .local_addr()
-                .unwrap()
-                .port();
-            let endpoint = format!("tcp/127.0.0.1:{port}");
+            let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
             let launcher = BusOptions {
                 mode: Some("router".into()),
                 listen: vec![endpoint.clone()],
