@@ -57,6 +57,12 @@ const GRACE: Duration = Duration::from_secs(2);
 /// rest is handed over at Stop, Error or the end.
 const BATCH_BYTES: usize = 256 << 10;
 
+/// How many batches may wait for the writer thread: a writer that falls
+/// this far behind (it yields to the lockstep, see
+/// [`lower_this_threads_priority`]) holds the recorder back rather than
+/// letting the run's states pile up in memory (16-28 MiB at most).
+const WRITER_QUEUE: usize = 64;
+
 /// Messages for the writer thread, their payloads in one buffer.
 #[derive(Debug, Default)]
 struct Batch {
@@ -143,7 +149,7 @@ struct Recorder {
     follow: Follow,
     batch: Batch,
     /// Where batches go; taken when the recording is finished.
-    to_writer: Option<std_mpsc::Sender<Batch>>,
+    to_writer: Option<std_mpsc::SyncSender<Batch>>,
     /// Written batches coming back for reuse: the writer thread would
     /// otherwise free, on its thread, what this one allocates.
     spare: std_mpsc::Receiver<Batch>,
@@ -161,7 +167,7 @@ struct Answer {
 impl Recorder {
     fn new(
         spec: Arc<RunSpec>,
-        to_writer: std_mpsc::Sender<Batch>,
+        to_writer: std_mpsc::SyncSender<Batch>,
         spare: std_mpsc::Receiver<Batch>,
     ) -> Recorder {
         let n = spec.roster.ring.vehicles as usize;
@@ -362,7 +368,8 @@ impl Recorder {
         let fresh = self.spare.try_recv().unwrap_or_default();
         let batch = std::mem::replace(&mut self.batch, fresh);
         if let Some(to_writer) = &self.to_writer {
-            // The writer thread ends only when the sender drops.
+            // Waits only while WRITER_QUEUE batches are ahead. The writer
+            // thread ends only when the sender drops (or a write failed).
             let _ = to_writer.send(batch);
         }
     }
@@ -412,7 +419,7 @@ impl Node {
 
 /// The writer thread and the ends the recorder holds.
 struct WriterThread {
-    batches: std_mpsc::Sender<Batch>,
+    batches: std_mpsc::SyncSender<Batch>,
     spare: std_mpsc::Receiver<Batch>,
     /// Resolves when the thread ends before it is told to: a failed write.
     failed: oneshot::Receiver<()>,
@@ -424,12 +431,13 @@ struct WriterThread {
 /// failed write (a full disk) it stops, says so on `failed`, and returns
 /// the error; the file then holds what was written before.
 fn spawn_writer(mut writer: RecordingWriter) -> anyhow::Result<WriterThread> {
-    let (to_writer, batches) = std_mpsc::channel::<Batch>();
+    let (to_writer, batches) = std_mpsc::sync_channel::<Batch>(WRITER_QUEUE);
     let (to_reuse, spare) = std_mpsc::channel::<Batch>();
     let (failure, failed) = oneshot::channel();
     let thread = std::thread::Builder::new()
         .name("recorder-writer".into())
         .spawn(move || {
+            lower_this_threads_priority();
             let mut written = 0u64;
             let mut write = |batch: &Batch| -> Result<(), RecordingError> {
                 for (channel, log_time, bytes) in batch.records.iter() {
@@ -457,6 +465,21 @@ fn spawn_writer(mut writer: RecordingWriter) -> anyhow::Result<WriterThread> {
         failed,
         thread,
     })
+}
+
+/// Makes the calling thread (the writer) background work: the lockstep
+/// sets the run's pace, and when something else on the machine wants a
+/// core too (a browser drawing the view, say), the writer is the one to
+/// wait, not the lockstep's thread. It still gets every core's idle time,
+/// which is all it needs (about 0.6 of a core in the README's run);
+/// [`WRITER_QUEUE`] bounds how far it may fall behind.
+fn lower_this_threads_priority() {
+    // Linux's nice value is per thread: 10 of 19 (ignored if refused).
+    #[cfg(target_os = "linux")]
+    // SAFETY: setpriority(2) on the calling thread's own id.
+    unsafe {
+        libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, 10);
+    }
 }
 
 /// Waits for the run's end (or `cancel`), then until every vehicle's last
@@ -581,6 +604,25 @@ mod tests {
     use platoon_model::scenario::Scenario;
     use platoon_model::Kinematics;
 
+    #[cfg(target_os = "linux")]
+    #[test]
+    fn the_writer_lowers_its_own_threads_priority_only() {
+        fn nice() -> i64 {
+            let stat = std::fs::read_to_string("/proc/thread-self/stat").unwrap();
+            // Field 19, the nice value; fields 3 on follow the command's ")".
+            let fields = &stat[stat.rfind(')').unwrap() + 2..];
+            fields.split(' ').nth(16).unwrap().parse().unwrap()
+        }
+        let before = nice();
+        assert!(before <= 10, "the tests run at nice {before}");
+        let writer = std::thread::spawn(|| {
+            lower_this_threads_priority();
+            nice()
+        });
+        assert_eq!(writer.join().unwrap(), 10);
+        assert_eq!(nice(), before, "the other threads keep theirs");
+    }
+
     /// Three vehicles, two steps.
     fn recorder() -> (Recorder, std_mpsc::Receiver<Batch>) {
         let scenario = Scenario {
@@ -592,7 +634,7 @@ mod tests {
         scenario.validate().unwrap();
         assert_eq!(scenario.steps(), 2);
         let spec = Arc::new(RunSpec::new("r", scenario, ""));
-        let (to_writer, batches) = std_mpsc::channel();
+        let (to_writer, batches) = std_mpsc::sync_channel(WRITER_QUEUE);
         let (_, spare) = std_mpsc::channel();
         (Recorder::new(spec, to_writer, spare), batches)
     }
