@@ -71,7 +71,8 @@ pub struct Args {
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
           default_missing_value = super::view::DEFAULT_ADDRESS)]
     view: Option<std::net::SocketAddr>,
-    /// With --view: start the run only once a page is open (Ctrl-C gives up).
+    /// With --view: start the run only once a page is open and has drawn
+    /// (Ctrl-C gives up).
     #[arg(long, requires = "view")]
     view_wait: bool,
 }
@@ -246,7 +247,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         eprintln!("view: waiting for a page to open");
         runtime.block_on(async {
             tokio::select! {
-                () = feed.first_page() => Ok(()),
+                () = feed.first_ready_page() => Ok(()),
                 why = crate::signals::stopped() => Err(anyhow::anyhow!("no run: stopped by {why} before a page opened")),
             }
         })?;

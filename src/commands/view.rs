@@ -31,7 +31,8 @@ pub struct Args {
     #[arg(long, default_value = "view", requires = "run")]
     name: String,
     /// With --run: join the run (declare the observer's token) only once a
-    /// page is open, so a launcher waiting for an observer waits for it.
+    /// page is open and has drawn, so a launcher waiting for an observer
+    /// waits for it.
     #[arg(long, requires = "run")]
     wait: bool,
     /// Zenoh mode with --run [default: client].
@@ -133,7 +134,7 @@ async fn watch(args: &Args, bound: Bound) -> anyhow::Result<()> {
     if args.wait {
         eprintln!("view: waiting for a page to open");
         tokio::select! {
-            () = feed.first_page() => {}
+            () = feed.first_ready_page() => {}
             _ = crate::signals::stopped() => return Ok(()),
         }
     }

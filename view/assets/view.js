@@ -71,6 +71,9 @@ function receive(message) {
       view.origin = message.origin;
       view.every = message.every;
       setUp();
+      // Once this set-up is on screen, a run held for a page (--view-wait)
+      // may start: the page's own start-up is then over.
+      requestAnimationFrame(() => setTimeout(() => request({ ready: true })));
       break;
     case "columns":
       for (const column of message.columns) view.columns.push(column);

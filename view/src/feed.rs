@@ -39,11 +39,12 @@ pub struct Feed {
     latest: Mutex<Latest>,
     /// Bumped at every new frame, column or end.
     news: watch::Sender<u64>,
-    /// Pages open now.
+    /// Pages open and ready now.
     pages: watch::Sender<usize>,
 }
 
-/// A page open on a feed; it closes when dropped.
+/// A page ready on a feed (it has drawn the run's set-up); it counts until
+/// dropped.
 #[derive(Debug)]
 pub struct Page {
     pages: watch::Sender<usize>,
@@ -144,16 +145,18 @@ impl Feed {
         }
     }
 
-    /// A page opened: it counts until the returned guard drops.
-    pub fn open_page(&self) -> Page {
+    /// A page is ready: it counts until the returned guard drops.
+    pub fn page_ready(&self) -> Page {
         self.pages.send_modify(|n| *n += 1);
         Page {
             pages: self.pages.clone(),
         }
     }
 
-    /// Resolves once a page is open (`launch --view-wait`).
-    pub async fn first_page(&self) {
+    /// Resolves once a page is ready (`launch --view-wait`, `view --wait`):
+    /// its browser has loaded it and drawn the run's set-up, so the work of
+    /// opening a page is done before the run starts.
+    pub async fn first_ready_page(&self) {
         let mut pages = self.pages.subscribe();
         // The sender lives in the feed: it outlives this wait.
         let _ = pages.wait_for(|&n| n > 0).await;
@@ -284,5 +287,29 @@ mod tests {
         feed.end(End::Stopped);
         assert_eq!(feed.unsent(&mut cursor).end, Some(End::Stopped));
         assert_eq!(feed.unsent(&mut cursor).end, None);
+    }
+
+    #[tokio::test]
+    async fn a_held_run_waits_for_a_ready_page() {
+        let (feed, _sampler) = Feed::new(&spec(1.0), Origin::Live);
+        let waits = |within| tokio::time::timeout(within, feed.first_ready_page());
+        assert!(
+            waits(Duration::from_millis(50)).await.is_err(),
+            "no page yet"
+        );
+        let page = feed.page_ready();
+        let second = feed.page_ready();
+        waits(Duration::from_secs(5))
+            .await
+            .expect("a page is ready");
+        drop(page);
+        waits(Duration::from_secs(5))
+            .await
+            .expect("one page is left");
+        drop(second);
+        assert!(
+            waits(Duration::from_millis(50)).await.is_err(),
+            "both pages left"
+        );
     }
 }

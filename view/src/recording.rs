@@ -138,7 +138,7 @@ impl Recording {
     }
 }
 
-/// What a page asks of its player (JSON text, one per message).
+/// What a page asks of its view (JSON text, one per message).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(rename_all = "lowercase", deny_unknown_fields)]
 pub enum Request {
@@ -148,6 +148,9 @@ pub enum Request {
     Speed(f64),
     /// Go to this simulated time (s).
     Seek(f64),
+    /// The page has drawn the run's set-up (`true`): a run held for a page
+    /// may start. Nothing for a recording's player.
+    Ready(bool),
 }
 
 impl Request {
@@ -202,6 +205,7 @@ impl Player {
             }
             Request::Speed(speed) => self.speed = speed,
             Request::Seek(t) => self.t = t.clamp(0.0, self.end),
+            Request::Ready(_) => {}
         }
     }
 
@@ -230,6 +234,10 @@ mod tests {
         assert_eq!(Request::parse(r#"{"seek":12.5}"#), Ok(Request::Seek(12.5)));
         assert_eq!(Request::parse(r#"{"play":true}"#), Ok(Request::Play(true)));
         assert_eq!(Request::parse(r#"{"speed":4}"#), Ok(Request::Speed(4.0)));
+        assert_eq!(
+            Request::parse(r#"{"ready":true}"#),
+            Ok(Request::Ready(true))
+        );
         for bad in [
             r#"{"speed":0}"#,
             r#"{"speed":-1}"#,

@@ -193,9 +193,11 @@ fn closes(incoming: &Option<Result<WsMessage, axum::Error>>) -> bool {
 
 /// A page watching a run: the run, then at most one batch of news per
 /// `interval`. A slow page only falls behind: it is sent the latest frame
-/// when it is ready, never the ones it missed.
+/// when it is ready, never the ones it missed. The page counts as ready
+/// (for a run held until one is) once it says so, `{"ready": true}`; it
+/// asks for nothing else of a run.
 async fn follow(mut socket: WebSocket, feed: Arc<Feed>, interval: Duration) -> Gone {
-    let _page = feed.open_page();
+    let mut ready = None;
     let mut news = feed.subscribe();
     let mut cursor = Cursor::default();
     let result: Result<(), Gone> = async {
@@ -223,8 +225,14 @@ async fn follow(mut socket: WebSocket, feed: Arc<Feed>, interval: Duration) -> G
                 changed = news.changed() => if changed.is_err() {
                     return Err("the run's feed closed");
                 },
-                incoming = socket.recv() => if closes(&incoming) {
-                    return Err("the page closed");
+                incoming = socket.recv() => match incoming {
+                    Some(Ok(WsMessage::Text(text)))
+                        if Request::parse(&text) == Ok(Request::Ready(true)) =>
+                    {
+                        ready.get_or_insert_with(|| feed.page_ready());
+                    }
+                    incoming if closes(&incoming) => return Err("the page closed"),
+                    _ => {}
                 },
             }
             // Paced, but the end goes out at once: the launcher says the
