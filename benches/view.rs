@@ -1,10 +1,13 @@
 //! The view never sets the pace: the launcher's steps per second with a
 //! real browser watching the whole run (headless chromium, as in
 //! tests/view.rs, at the page's default frame rate) against the same run
-//! without a view, measured in the same session, alternating, median of
-//! seven each; and the view's sampler alone (`--view`, no page). Also the
+//! without a view, measured in the same session, alternating (each round
+//! in another order), median of fifteen each, and the median of each round's
+//! own ratio; and the view's sampler alone (`--view`, no page). Also the
 //! frames per second the page received (at most what it asks for, 10 by
-//! default, whatever the step rate).
+//! default, whatever the step rate). The browser is up before the page
+//! opens, as a user's would be (tests/browser/watch.mjs), and the run
+//! starts once the page has drawn its set-up (`--view-wait`).
 //!
 //! `cargo bench --bench view` (needs node, `npm ci --prefix tests/browser`
 //! and Debian's chromium, as the tests do).
@@ -22,7 +25,11 @@ use std::time::{Duration, Instant};
 const SETS: [&str; 2] = ["--set", "duration=14400"];
 
 /// Rounds of the three runs; the figures are their medians.
-const ROUNDS: usize = 7;
+const ROUNDS: usize = 15;
+
+/// A pause before each run, for the last one's processes (a browser's
+/// above all) to be gone from the cores.
+const SETTLE: Duration = Duration::from_secs(1);
 
 /// How a run is watched.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -227,7 +234,11 @@ fn main() {
     let mut rates = vec![Vec::new(); watches.len()];
     let mut frames = Vec::new();
     for round in 0..ROUNDS {
-        for (i, &watch) in watches.iter().enumerate() {
+        // Each round in another order: no kind of run always follows the
+        // browser's, or always comes first.
+        for i in (0..watches.len()).map(|k| (round + k) % watches.len()) {
+            let watch = watches[i];
+            std::thread::sleep(SETTLE);
             let Some(measured) = (0..3).find_map(|_| launch(watch, &recording)) else {
                 panic!("round {round} {watch:?} failed three times");
             };

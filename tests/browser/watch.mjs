@@ -13,6 +13,11 @@ const browser = await chromium.launch({
 });
 try {
   const page = await browser.newPage({ viewport: { width: 1400, height: 1000 } });
+  // A user's browser is up before they open the page: chromium's own
+  // start-up (about a second of both cores here) is not the view's cost,
+  // so it is over before the page opens and the run starts.
+  await page.goto("about:blank");
+  await new Promise((settled) => setTimeout(settled, 3000));
   await page.goto(url);
   await page.waitForFunction(() => window.viewState && viewState.frames > 0, null, { timeout: 60000 });
   const started = Date.now();
