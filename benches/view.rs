@@ -54,7 +54,7 @@ fn reported_rate(line: &str) -> Option<f64> {
 }
 
 /// How long one run may take, page included, before it is given up (a
-/// page that never opens would hold `--view-wait` forever).
+/// page that never becomes ready would hold `--view-wait` forever).
 const RUN_LIMIT: Duration = Duration::from_secs(300);
 
 /// One run, or `None` if it went wrong on the browser's side (chromium
@@ -238,8 +238,11 @@ fn main() {
         // browser's, or always comes first.
         for i in (0..watches.len()).map(|k| (round + k) % watches.len()) {
             let watch = watches[i];
-            std::thread::sleep(SETTLE);
-            let Some(measured) = (0..3).find_map(|_| launch(watch, &recording)) else {
+            let settled = || {
+                std::thread::sleep(SETTLE);
+                launch(watch, &recording)
+            };
+            let Some(measured) = (0..3).find_map(|_| settled()) else {
                 panic!("round {round} {watch:?} failed three times");
             };
             println!(

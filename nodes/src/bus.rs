@@ -410,7 +410,8 @@ fn contain(key: &str, callback: impl FnOnce()) {
 
 /// Subscribes to `key`, calling `handle` with each sample's key, payload
 /// and the clock identity its attachment carries. The callback runs on Zenoh's receiving thread, or, inside one session, on
-/// the publisher's thread: it must not wait for anything but a publication.
+/// the publisher's thread: it must not wait for anything but a publication
+/// (or, in the recorder, room in its writer's queue).
 pub async fn on_sample(
     session: &Session,
     key: String,

@@ -60,7 +60,9 @@ const BATCH_BYTES: usize = 256 << 10;
 /// How many batches may wait for the writer thread: a writer that falls
 /// this far behind (it yields to the lockstep, see
 /// [`lower_this_threads_priority`]) holds the recorder back rather than
-/// letting the run's states pile up in memory (16-28 MiB at most).
+/// letting the run's states pile up in memory (about 28 MiB in the README's
+/// run, where a batch is 256 KiB of payload and its records; 50 MiB at
+/// 10 000 vehicles, where a batch is one step).
 const WRITER_QUEUE: usize = 64;
 
 /// Messages for the writer thread, their payloads in one buffer.
@@ -474,11 +476,12 @@ fn spawn_writer(mut writer: RecordingWriter) -> anyhow::Result<WriterThread> {
 /// which is all it needs (about 0.6 of a core in the README's run);
 /// [`WRITER_QUEUE`] bounds how far it may fall behind.
 fn lower_this_threads_priority() {
-    // Linux's nice value is per thread: 10 of 19 (ignored if refused).
+    // Linux's nice value is per thread, and nice(3) changes the calling
+    // thread's: 10 above the process's (at most 19).
     #[cfg(target_os = "linux")]
-    // SAFETY: setpriority(2) on the calling thread's own id.
+    // SAFETY: nice(3) takes an increment and touches no memory.
     unsafe {
-        libc::setpriority(libc::PRIO_PROCESS, libc::gettid() as libc::id_t, 10);
+        libc::nice(10);
     }
 }
 
@@ -614,12 +617,11 @@ mod tests {
             fields.split(' ').nth(16).unwrap().parse().unwrap()
         }
         let before = nice();
-        assert!(before <= 10, "the tests run at nice {before}");
         let writer = std::thread::spawn(|| {
             lower_this_threads_priority();
             nice()
         });
-        assert_eq!(writer.join().unwrap(), 10);
+        assert_eq!(writer.join().unwrap(), (before + 10).min(19));
         assert_eq!(nice(), before, "the other threads keep theirs");
     }
 

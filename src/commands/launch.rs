@@ -244,11 +244,11 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         None => (None, None),
     };
     if let (true, Some((feed, _))) = (args.view_wait, &page) {
-        eprintln!("view: waiting for a page to open");
+        eprintln!("view: waiting for a page to open and draw");
         runtime.block_on(async {
             tokio::select! {
                 () = feed.first_ready_page() => Ok(()),
-                why = crate::signals::stopped() => Err(anyhow::anyhow!("no run: stopped by {why} before a page opened")),
+                why = crate::signals::stopped() => Err(anyhow::anyhow!("no run: stopped by {why} before a page was ready")),
             }
         })?;
     }

@@ -132,7 +132,7 @@ async fn watch(args: &Args, bound: Bound) -> anyhow::Result<()> {
     let (feed, mut sampler) = Feed::new(&spec, Origin::Bus);
     let server = serve(bound, Source::Feed(feed.clone()))?;
     if args.wait {
-        eprintln!("view: waiting for a page to open");
+        eprintln!("view: waiting for a page to open and draw");
         tokio::select! {
             () = feed.first_ready_page() => {}
             _ = crate::signals::stopped() => return Ok(()),

@@ -72,7 +72,9 @@ function receive(message) {
       view.every = message.every;
       setUp();
       // Once this set-up is on screen, a run held for a page (--view-wait)
-      // may start: the page's own start-up is then over.
+      // may start: the page's own start-up is then over. This frame
+      // callback comes before render's (queued below, in the same frame),
+      // and the timeout runs once that frame is painted.
       requestAnimationFrame(() => setTimeout(() => request({ ready: true })));
       break;
     case "columns":
