@@ -8,6 +8,7 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
+use std::time::Duration;
 
 use anyhow::Context;
 use platoon_messages::{codec, topics, Command, Control, Observation};
@@ -18,6 +19,11 @@ use zenoh::{Session, Wait};
 use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
 use crate::clock::CONTROLLER;
 use crate::{end_once, ClockId, Ended, Follow};
+
+/// How long the controller waits, once the clock's token is gone, for what
+/// the clock sent before it left: Zenoh sends the token's end ahead of
+/// data still queued, so Stop and the last observation can come after it.
+const CLOCK_LEFT_GRACE: Duration = Duration::from_secs(1);
 
 /// Drives vehicles `ids` of `spec`'s run until the run ends: `control` gets
 /// every observation (of any of them: its `id` says which) and returns the
@@ -95,11 +101,9 @@ pub async fn drive(
         }
     };
     subscriptions.push(on_sample(session, topics::control(run), ends).await?);
+    let (left, mut clock_left) = watch::channel(false);
     let clock = on_departure(session, topics::alive(run, "clock"), move |_| {
-        finish(match observed.load(Ordering::Relaxed) {
-            step if step >= last => Ended::Stopped,
-            step => Ended::Aborted(format!("the clock left the run at step {step}")),
-        })
+        let _ = left.send(true);
     })
     .await?;
     let mut tokens = Vec::new();
@@ -112,9 +116,22 @@ pub async fn drive(
             .context("announcing the controller")?;
         tokens.push(token);
     }
-    let ended = match end.wait_for(Option::is_some).await {
-        Ok(ended) => ended.clone().expect("waited for an end"),
-        Err(_) => Ended::Aborted("the session closed".into()),
+    let mut end_after_clock = end.clone();
+    let ended = tokio::select! {
+        ended = end.wait_for(Option::is_some) => match ended {
+            Ok(ended) => ended.clone().expect("waited for an end"),
+            Err(_) => Ended::Aborted("the session closed".into()),
+        },
+        Ok(_) = clock_left.wait_for(|&left| left) => {
+            let waited = end_after_clock.wait_for(Option::is_some);
+            match tokio::time::timeout(CLOCK_LEFT_GRACE, waited).await {
+                Ok(Ok(ended)) => ended.clone().expect("waited for an end"),
+                _ => match observed.load(Ordering::Relaxed) {
+                    step if step >= last => Ended::Stopped,
+                    step => Ended::Aborted(format!("the clock left the run at step {step}")),
+                },
+            }
+        }
     };
     drop((subscriptions, clock, tokens));
     Ok(ended)
