@@ -21,8 +21,8 @@ use crate::clock::CONTROLLER;
 use crate::{end_once, ClockId, Ended, Follow};
 
 /// How long the controller waits, once the clock's token is gone, for what
-/// the clock sent before it left: Zenoh sends the token's end ahead of
-/// data still queued, so Stop and the last observation can come after it.
+/// the clock sent before it left: the token's end can reach the controller
+/// ahead of Stop and the last observation (docs/protocol.md, the tokens).
 const CLOCK_LEFT_GRACE: Duration = Duration::from_secs(1);
 
 /// Drives vehicles `ids` of `spec`'s run until the run ends: `control` gets
