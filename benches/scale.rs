@@ -15,9 +15,9 @@ use std::path::Path;
 use std::process::{Command, Stdio};
 use std::time::Instant;
 
+use platoon_analysis::analyze::analyze;
 use platoon_model::engine;
 use platoon_model::scenario::Scenario;
-use platoon_recordings::analysis::analyze;
 use platoon_recordings::{Kind, RecordingReader};
 
 struct Case {

@@ -63,7 +63,7 @@ pub fn check_recording(bytes: &[u8], dir: &Path) {
             }
         }
     }
-    let _ = platoon_recordings::analysis::analyze(&path, None, true);
-    let _ = platoon_recordings::export::csv(&path, &dir.join("out.csv"));
-    let _ = platoon_recordings::export::json_mcap(&path, &dir.join("out.json.mcap"));
+    let _ = platoon_analysis::analyze::analyze(&path, None, true);
+    let _ = platoon_analysis::export::csv(&path, &dir.join("out.csv"));
+    let _ = platoon_analysis::export::json_mcap(&path, &dir.join("out.json.mcap"));
 }

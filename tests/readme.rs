@@ -5,7 +5,7 @@ use platoon_model::keys;
 #[test]
 fn the_readme_shows_every_scenario_key_as_the_key_table_describes_it() {
     let readme = include_str!("../README.md");
-    let start = "<!-- keys: made from nodes/model/src/keys.rs; tests/readme.rs checks it -->\n";
+    let start = "<!-- keys: made from model/src/keys.rs; tests/readme.rs checks it -->\n";
     let begin = readme.find(start).expect("the README marks its key table") + start.len();
     let end = begin
         + readme[begin..]

@@ -3,6 +3,10 @@
 //! the run's scenario, roster and launch file inside, so a recording can be
 //! analysed, plotted and replayed with nothing else.
 //!
+//! This crate is the format: writing (`writer`, `mcap_file`) and reading
+//! (`reader`, `steps`). What is computed from recordings (the summary,
+//! exports, plots) is `platoon-analysis`.
+//!
 //! Layout (format version 1):
 //! - metadata record `platoon`: `format_version`, `run`, `scenario` (JSON),
 //!   `roster` (JSON), written before any message;
@@ -14,11 +18,7 @@
 
 #![warn(missing_docs)]
 
-pub mod analysis;
-pub mod export;
-pub mod figures;
 pub mod mcap_file;
-pub mod plot;
 pub mod reader;
 pub mod steps;
 pub mod writer;
@@ -142,7 +142,8 @@ pub enum Kind {
 }
 
 impl Kind {
-    pub(crate) fn schema_name(self) -> &'static str {
+    /// The channel's schema name in a recording.
+    pub fn schema_name(self) -> &'static str {
         match self {
             Kind::State => "platoon.VehicleState",
             Kind::Tick => "platoon.Tick",

@@ -109,7 +109,7 @@ impl Iterator for Steps {
 
 /// Calls `each(k, states)` for every complete step k = 0, 1, ... in order;
 /// the first error, of the recording or of `each`, ends the pass.
-pub(crate) fn for_each_step<E: From<RecordingError>>(
+pub fn for_each_step<E: From<RecordingError>>(
     reader: RecordingReader,
     mut each: impl FnMut(u64, &[Kinematics]) -> Result<(), E>,
 ) -> Result<StepsRead, E> {

@@ -17,7 +17,7 @@ use crate::{Kind, RecordingError, FORMAT_VERSION, MAX_RECORDED_VEHICLES};
 
 /// Creates `path` for writing, with its folder; a path that cannot be
 /// created is the user's [`RecordingError::Create`].
-pub(crate) fn create_file(path: &Path) -> Result<BufWriter<File>, RecordingError> {
+pub fn create_file(path: &Path) -> Result<BufWriter<File>, RecordingError> {
     let create = |reason| RecordingError::Create {
         path: path.display().to_string(),
         reason,
@@ -31,10 +31,7 @@ pub(crate) fn create_file(path: &Path) -> Result<BufWriter<File>, RecordingError
 
 /// The `platoon` metadata of `spec`; `format_version` marks a recording
 /// this crate reads.
-pub(crate) fn platoon_metadata(
-    spec: &RunSpec,
-    format_version: Option<u32>,
-) -> BTreeMap<String, String> {
+pub fn platoon_metadata(spec: &RunSpec, format_version: Option<u32>) -> BTreeMap<String, String> {
     let mut metadata = BTreeMap::new();
     if let Some(version) = format_version {
         metadata.insert("format_version".to_string(), version.to_string());
@@ -57,7 +54,7 @@ const LIBRARY: &str = concat!("platoon/", env!("CARGO_PKG_VERSION"));
 
 /// Starts an MCAP stream (zstd chunks, with the mcap crate's writer) whose
 /// first record is the `platoon` metadata of `spec`, for an export.
-pub(crate) fn create_mcap<W: Write + Seek>(
+pub fn create_mcap<W: Write + Seek>(
     out: W,
     spec: &RunSpec,
     format_version: Option<u32>,

@@ -93,7 +93,7 @@ fn experiment(args: &Args, intensity: f64, samples: u32) -> Experiment {
 
 /// Figs. 3-4: simulated shares (each sample count) and theory against p.
 fn draw(dir: &std::path::Path, experiments: &[Experiment]) -> anyhow::Result<()> {
-    use platoon_recordings::plot::{lines, Chart, Series, GREY, PALETTE};
+    use platoon_analysis::plot::{lines, Chart, Series, GREY, PALETTE};
     std::fs::create_dir_all(dir)?;
     let ps: Vec<f64> = (1..=99).map(|i| i as f64 / 100.0).collect();
     for intensity in [0.0, 1.0] {

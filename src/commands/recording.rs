@@ -3,8 +3,8 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
-use platoon_recordings::analysis::{analyze, StabilityError};
-use platoon_recordings::figures::{self, FigureKind};
+use platoon_analysis::analyze::{analyze, StabilityError};
+use platoon_analysis::figures::{self, FigureKind};
 use platoon_recordings::{RecordingError, RecordingReader};
 
 use crate::output;
@@ -21,15 +21,18 @@ pub struct InfoArgs {
     recording: PathBuf,
 }
 
+/// Each channel's message count and first and last log time (ns).
+type Channels = BTreeMap<String, (u64, u64, u64)>;
+
 pub fn info(args: InfoArgs) -> anyhow::Result<()> {
     let mut reader = RecordingReader::open(&args.recording).map_err(recording_error)?;
     let spec = reader.spec().clone();
-    let mut topics: BTreeMap<String, (u64, u64, u64)> = BTreeMap::new();
+    let mut channels = Channels::new();
     let mut truncated = None;
     for message in &mut reader {
         match message {
             Ok(m) => {
-                let entry = topics.entry(m.topic).or_insert((0, u64::MAX, 0));
+                let entry = channels.entry(m.topic).or_insert((0, u64::MAX, 0));
                 entry.0 += 1;
                 entry.1 = entry.1.min(m.log_time);
                 entry.2 = entry.2.max(m.log_time);
@@ -44,12 +47,6 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
     let size = std::fs::metadata(&args.recording)
         .map(|m| m.len())
         .unwrap_or(0);
-    let total: u64 = topics.values().map(|t| t.0).sum();
-    let (start, end) = topics
-        .values()
-        .fold((u64::MAX, 0), |(s, e), t| (s.min(t.1), e.max(t.2)));
-    let s = &spec.scenario;
-    let r = spec.roster.roles();
     let chunks = match platoon_recordings::reader::chunk_compression(&args.recording) {
         Some((count, kinds)) => format!("{count} chunks, {}", kinds.join(", ")),
         None => "no summary section: not closed properly".to_string(),
@@ -59,6 +56,18 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
         args.recording.display()
     );
     outln!("run          {}", spec.run);
+    show_scenario(&spec);
+    show_channels(&channels);
+    if let Some(e) = truncated {
+        outln!("warning      {e}");
+    }
+    Ok(())
+}
+
+/// The scenario, traffic, laws and classes of a recording's run.
+fn show_scenario(spec: &platoon_model::run::RunSpec) {
+    let s = &spec.scenario;
+    let r = spec.roster.roles();
     outln!(
         "scenario     {} ({} s, dt {} s, warmup {} s)",
         s.name,
@@ -92,14 +101,14 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
         false => outln!("laws         {}", tuned.join(", ")),
     }
     for class in &s.classes {
-        let members: Vec<_> = spec
+        let members = spec
             .roster
             .vehicles
             .iter()
             .filter(|v| v.class.as_ref() == Some(&class.name))
-            .collect();
+            .count();
         let mut parts = vec![
-            format!("{} CAVs", members.len()),
+            format!("{members} CAVs"),
             format!("lag {} s", class.lag(s.lag)),
         ];
         parts.extend(
@@ -111,12 +120,19 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
         outln!("class        {}: {}", class.name, parts.join(", "));
     }
     if !s.external.is_empty() {
-        let ids: Vec<String> = s.external.iter().map(u32::to_string).collect();
         outln!(
             "external     {}  (commands from controllers outside)",
-            ids.join(", ")
+            platoon_model::ids::format(&s.external)
         );
     }
+}
+
+/// The messages' time range, and the first channels with their counts.
+fn show_channels(channels: &Channels) {
+    let total: u64 = channels.values().map(|t| t.0).sum();
+    let (start, end) = channels
+        .values()
+        .fold((u64::MAX, 0), |(s, e), t| (s.min(t.1), e.max(t.2)));
     if total > 0 {
         outln!(
             "messages     {total} from t = {} s to {} s",
@@ -126,22 +142,18 @@ pub fn info(args: InfoArgs) -> anyhow::Result<()> {
     } else {
         outln!("messages     0");
     }
-    outln!("channels     {}", topics.len());
+    outln!("channels     {}", channels.len());
     let shown = 8;
-    for (topic, (count, first, last)) in topics.iter().take(shown) {
+    for (topic, (count, first, last)) in channels.iter().take(shown) {
         outln!(
             "  {topic:<40} {count:>8} msgs  {:.1}..{:.1} s",
             *first as f64 / 1e9,
             *last as f64 / 1e9
         );
     }
-    if topics.len() > shown {
-        outln!("  ... and {} more channels", topics.len() - shown);
+    if channels.len() > shown {
+        outln!("  ... and {} more channels", channels.len() - shown);
     }
-    if let Some(e) = truncated {
-        outln!("warning      {e}");
-    }
-    Ok(())
 }
 
 #[derive(clap::Args)]
@@ -320,13 +332,13 @@ pub struct ExportArgs {
 pub fn export(args: ExportArgs) -> anyhow::Result<()> {
     if args.format == "csv" {
         let read =
-            platoon_recordings::export::csv(&args.recording, &args.out).map_err(recording_error)?;
+            platoon_analysis::export::csv(&args.recording, &args.out).map_err(recording_error)?;
         if let Some(why) = read.truncated {
             eprintln!("warning: {why}; exported up to the last complete step");
         }
         eprintln!("{} steps in {}", read.complete, args.out.display());
     } else {
-        let written = platoon_recordings::export::json_mcap(&args.recording, &args.out)
+        let written = platoon_analysis::export::json_mcap(&args.recording, &args.out)
             .map_err(recording_error)?;
         eprintln!("{written} JSON messages in {}", args.out.display());
     }
@@ -341,11 +353,11 @@ fn stability(args: &AnalyzeArgs) -> anyhow::Result<()> {
              --per-vehicle",
         ));
     }
-    let (report, warning) = platoon_recordings::analysis::stability(&args.recording, args.window)
+    let (report, warning) = platoon_analysis::analyze::stability(&args.recording, args.window)
         .map_err(|e| match e {
-        StabilityError::Recording(e) => recording_error(e),
-        other => crate::bad_input(other),
-    })?;
+            StabilityError::Recording(e) => recording_error(e),
+            other => crate::bad_input(other),
+        })?;
     if let Some(warning) = &warning {
         eprintln!("warning: {warning}");
     }
@@ -435,7 +447,7 @@ fn waves(args: &AnalyzeArgs) -> anyhow::Result<()> {
         }
     }
     let (report, warning) =
-        platoon_recordings::analysis::waves(&args.recording, threshold, args.warmup)
+        platoon_analysis::analyze::waves(&args.recording, threshold, args.warmup)
             .map_err(recording_error)?;
     if let Some(warning) = &warning {
         eprintln!("warning: {warning}");

@@ -4,7 +4,7 @@
 //! its scenario and roster.
 //!
 //! - [`feed`]: a run as it goes (`launch --view`, or `view --connect` on
-//!   the bus through [`platoon_nodes::observer`]), sampled at display rate.
+//!   the bus, fed by the nodes' observer), sampled at display rate.
 //! - [`recording`]: a recording in memory, played per page (play, pause,
 //!   speed, seek).
 //! - [`picture`]: what the page is sent, as JSON.

@@ -299,7 +299,7 @@ fn print(rows: &[Row], test: &StandardTest, max_delay: u64, dt: f64) {
 /// Each test's peak speed deviation by place behind the braking leader,
 /// one panel per topology (human drivers in every panel).
 fn draw(dir: &Path, rows: &[Row]) -> anyhow::Result<()> {
-    use platoon_recordings::plot::{lines, Chart, Series, GREY, PALETTE};
+    use platoon_analysis::plot::{lines, Chart, Series, GREY, PALETTE};
     std::fs::create_dir_all(dir)?;
     let series = |row: &Row, color| {
         let s = &row.measured.stability;

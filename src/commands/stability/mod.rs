@@ -31,7 +31,7 @@ pub struct Args {
 
 /// Fig. 6 and the magnitude of Eq. (25) per law.
 fn draw(dir: &std::path::Path, speed: f64) -> anyhow::Result<()> {
-    use platoon_recordings::plot::{lines, Chart, Series, PALETTE};
+    use platoon_analysis::plot::{lines, Chart, Series, PALETTE};
     std::fs::create_dir_all(dir)?;
     let vtg2 = Laws::default().law(LawKind::VTG2, Role::PV);
     let fig6 = Chart {

@@ -6,9 +6,9 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
+use platoon_analysis::plot::{self, Chart, Series, GREY, PALETTE};
 use platoon_model::strategy::STRATEGIES;
 use platoon_model::topology::Topology;
-use platoon_recordings::plot::{self, Chart, Series, GREY, PALETTE};
 
 /// The line of the runs without CAVs when lines are strategies.
 const HUMANS: &str = "all HV";
@@ -186,10 +186,47 @@ impl Filter {
     }
 }
 
+/// The columns a chart reads, by their place in the header.
+struct Columns<'a> {
+    header: Vec<&'a str>,
+    x: usize,
+    y: usize,
+    by: Option<usize>,
+    panel: Option<usize>,
+    penetration: Option<usize>,
+}
+
+/// The kept rows as points: panel -> line -> x (by its bits, so points
+/// group exactly) -> the values on it; and each x's value.
+#[derive(Default)]
+struct Points {
+    panels: BTreeMap<String, BTreeMap<String, BTreeMap<u64, Vec<f64>>>>,
+    x_values: BTreeMap<u64, f64>,
+}
+
+impl Points {
+    /// The most rows that fall on one point.
+    fn most(&self) -> usize {
+        self.panels
+            .values()
+            .flat_map(|lines| lines.values())
+            .flat_map(|line| line.values())
+            .map(Vec::len)
+            .max()
+            .unwrap_or(1)
+    }
+}
+
 pub fn main(args: Args) -> anyhow::Result<()> {
+    if !(args.x_scale.is_finite() && args.x_scale != 0.0) {
+        return Err(bad_input(format!(
+            "--x-scale {} is invalid: expected a finite factor other than 0",
+            args.x_scale
+        )));
+    }
     let (job, records) = super::read_results(&args.csv)?;
+    let file = args.csv.display().to_string();
     let header = job.header();
-    let file = args.csv.display();
     let column = |name: &str| {
         header.iter().position(|h| *h == name).ok_or_else(|| {
             bad_input(format!(
@@ -198,11 +235,14 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             ))
         })
     };
-    let x = column(&args.x)?;
-    let y = column(&args.y)?;
-    let penetration = header.iter().position(|h| *h == "penetration");
-    let by = args.by.as_deref().map(column).transpose()?;
-    let panel = args.panel.as_deref().map(column).transpose()?;
+    let columns = Columns {
+        x: column(&args.x)?,
+        y: column(&args.y)?,
+        by: args.by.as_deref().map(column).transpose()?,
+        panel: args.panel.as_deref().map(column).transpose()?,
+        penetration: header.iter().position(|h| *h == "penetration"),
+        header: header.clone(),
+    };
     let filters = args
         .filters
         .iter()
@@ -211,12 +251,6 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             Ok((column(&filter.column)?, filter))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    if !(args.x_scale.is_finite() && args.x_scale != 0.0) {
-        return Err(bad_input(format!(
-            "--x-scale {} is invalid: expected a finite factor other than 0",
-            args.x_scale
-        )));
-    }
     let kept: Vec<&csv::StringRecord> = records
         .iter()
         .filter(|r| filters.iter().all(|(c, filter)| filter.keeps(&r[*c])))
@@ -231,6 +265,32 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             }
         )));
     }
+    let points = gather(&args, &columns, &kept, &file)?;
+    let most = points.most();
+    let (charts, lines) = charts(&args, &points, most);
+    draw(&args.out, &charts, args.columns)?;
+    eprintln!(
+        "figure: {}.png (and .svg): {} rows, {} panels, {lines} lines{}",
+        args.out.display(),
+        kept.len(),
+        charts.len(),
+        match most {
+            1 => String::new(),
+            _ => format!(", each point the {} of up to {most} rows", args.stat.name()),
+        }
+    );
+    Ok(())
+}
+
+/// The points of the `kept` rows of `file`; a row without x or y is left
+/// out.
+fn gather(
+    args: &Args,
+    columns: &Columns,
+    kept: &[&csv::StringRecord],
+    file: &str,
+) -> anyhow::Result<Points> {
+    let header = &columns.header;
     let number = |r: &csv::StringRecord, c: usize| -> anyhow::Result<Option<f64>> {
         match &r[c] {
             "" => Ok(None),
@@ -242,31 +302,30 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             }),
         }
     };
-    // panel -> line -> x -> values
-    type Points = BTreeMap<String, BTreeMap<String, BTreeMap<u64, Vec<f64>>>>;
-    let mut points: Points = BTreeMap::new();
-    let mut x_values: BTreeMap<u64, f64> = BTreeMap::new();
-    for r in &kept {
-        let (Some(xv), Some(yv)) = (number(r, x)?, number(r, y)?) else {
+    let mut points = Points::default();
+    for r in kept {
+        let (Some(xv), Some(yv)) = (number(r, columns.x)?, number(r, columns.y)?) else {
             continue;
         };
         let xv = xv * args.x_scale;
-        // Keyed by bits so points group exactly; drawn in x order below.
-        x_values.insert(xv.to_bits(), xv);
+        points.x_values.insert(xv.to_bits(), xv);
         let text = |c: Option<usize>| c.map_or(String::new(), |c| r[c].to_string());
         // A run without CAVs has no strategy: its line is the humans', as
         // in the paper's figures.
-        let line = match by {
+        let line = match columns.by {
             Some(c)
                 if header[c] == "strategy"
-                    && penetration.is_some_and(|p| r[p].parse::<f64>() == Ok(0.0)) =>
+                    && columns
+                        .penetration
+                        .is_some_and(|p| r[p].parse::<f64>() == Ok(0.0)) =>
             {
                 HUMANS.to_string()
             }
-            _ => text(by),
+            _ => text(columns.by),
         };
         points
-            .entry(text(panel))
+            .panels
+            .entry(text(columns.panel))
             .or_default()
             .entry(line)
             .or_default()
@@ -274,19 +333,18 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             .or_default()
             .push(yv);
     }
-    if points.is_empty() {
+    if points.panels.is_empty() {
         return Err(bad_input(format!(
             "no kept row of {file} has a value in `{}`",
             args.y
         )));
     }
-    let most = points
-        .values()
-        .flat_map(|lines| lines.values())
-        .flat_map(|line| line.values())
-        .map(Vec::len)
-        .max()
-        .unwrap_or(1);
+    Ok(points)
+}
+
+/// A chart per panel, a line per value of `--by` (with its colour); and how
+/// many lines there are. `most` rows at most fall on one point.
+fn charts(args: &Args, points: &Points, most: usize) -> (Vec<Chart>, usize) {
     let y_label = args.y_label.clone().unwrap_or_else(|| match most {
         1 => args.y.clone(),
         _ => format!("{} ({} of up to {most} rows)", args.y, args.stat.name()),
@@ -297,71 +355,58 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     });
     let panels = ordered(
         args.panel.as_deref().unwrap_or(""),
-        points.keys().map(String::as_str),
+        points.panels.keys().map(String::as_str),
     );
     let line_names = ordered(
         args.by.as_deref().unwrap_or(""),
         points
+            .panels
             .values()
             .flat_map(|lines| lines.keys())
             .map(String::as_str),
     );
-    let charts: Vec<Chart> = panels
-        .iter()
-        .map(|name| {
-            let lines = &points[name];
-            let series = line_names
-                .iter()
-                .enumerate()
-                .filter_map(|(i, line)| {
-                    let values = lines.get(line)?;
-                    let mut drawn: Vec<(f64, f64)> = values
-                        .iter()
-                        .map(|(bits, ys)| (x_values[bits], args.stat.combine(ys)))
-                        .collect();
-                    drawn.sort_by(|a, b| a.0.total_cmp(&b.0));
-                    let color = match args.by.as_deref() {
-                        _ if line == HUMANS => GREY,
-                        Some("strategy") => {
-                            PALETTE[STRATEGIES.iter().position(|s| s == line).unwrap_or(i) % 10]
-                        }
-                        _ => PALETTE[i % PALETTE.len()],
-                    };
-                    Some(Series {
-                        label: args.by.as_ref().map(|_| line.clone()),
-                        color,
-                        points: drawn,
-                    })
+    let series = |lines: &BTreeMap<String, BTreeMap<u64, Vec<f64>>>| -> Vec<Series> {
+        line_names
+            .iter()
+            .enumerate()
+            .filter_map(|(i, line)| {
+                let values = lines.get(line)?;
+                let mut drawn: Vec<(f64, f64)> = values
+                    .iter()
+                    .map(|(bits, ys)| (points.x_values[bits], args.stat.combine(ys)))
+                    .collect();
+                drawn.sort_by(|a, b| a.0.total_cmp(&b.0));
+                let color = match args.by.as_deref() {
+                    _ if line == HUMANS => GREY,
+                    Some("strategy") => {
+                        PALETTE[STRATEGIES.iter().position(|s| s == line).unwrap_or(i) % 10]
+                    }
+                    _ => PALETTE[i % PALETTE.len()],
+                };
+                Some(Series {
+                    label: args.by.as_ref().map(|_| line.clone()),
+                    color,
+                    points: drawn,
                 })
-                .collect();
-            let title = match (&args.panel, &args.title) {
+            })
+            .collect()
+    };
+    let charts = panels
+        .iter()
+        .map(|name| Chart {
+            title: match (&args.panel, &args.title) {
                 (Some(p), Some(t)) => format!("{t}, {p} = {name}"),
                 (Some(p), None) => format!("{p} = {name}"),
                 (None, Some(t)) => t.clone(),
                 (None, None) => args.y.clone(),
-            };
-            Chart {
-                title,
-                x_label: x_label.clone(),
-                y_label: y_label.clone(),
-                series,
-                legend_left: false,
-            }
+            },
+            x_label: x_label.clone(),
+            y_label: y_label.clone(),
+            series: series(&points.panels[name]),
+            legend_left: false,
         })
         .collect();
-    draw(&args.out, &charts, args.columns)?;
-    eprintln!(
-        "figure: {}.png (and .svg): {} rows, {} panels, {} lines{}",
-        args.out.display(),
-        kept.len(),
-        charts.len(),
-        line_names.len(),
-        match most {
-            1 => String::new(),
-            _ => format!(", each point the {} of up to {most} rows", args.stat.name()),
-        }
-    );
-    Ok(())
+    (charts, line_names.len())
 }
 
 fn draw(out: &Path, charts: &[Chart], columns: usize) -> anyhow::Result<()> {

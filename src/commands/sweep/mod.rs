@@ -13,6 +13,7 @@ use std::sync::mpsc;
 use std::time::Instant;
 
 use anyhow::Context;
+use platoon_analysis::plot::{self, Chart, Series, GREY, PALETTE};
 use platoon_model::amplification::StandardTest;
 use platoon_model::engine::{self, Summary};
 use platoon_model::keys::KEYS;
@@ -20,7 +21,6 @@ use platoon_model::metrics::{emission, nfr, vsp, Pollutant};
 use platoon_model::scenario::Scenario;
 use platoon_model::strategy::STRATEGIES;
 use platoon_model::sweep::{self, scenario_columns, scenario_values, Shard};
-use platoon_recordings::plot::{self, Chart, Series, GREY, PALETTE};
 use rayon::prelude::*;
 
 use crate::bad_input;
@@ -80,23 +80,6 @@ enum Action {
     Chart(Box<chart::Args>),
 }
 
-/// Summary columns of a results file, after [`scenario_columns`].
-const SUMMARY_COLUMNS: [&str; 13] = [
-    "cavs",
-    "HV",
-    "LV1",
-    "LV2",
-    "PV",
-    "mean_speed",
-    "fuel_g_per_km",
-    "co2_g_per_km",
-    "nox_g_per_km",
-    "voc_g_per_km",
-    "pm_g_per_km",
-    "collisions",
-    "min_gap",
-];
-
 /// Columns of a stability file, after [`scenario_columns`]: the standard
 /// test's outcome and its [`Headline`](platoon_model::amplification::Headline).
 const MEASURE_COLUMNS: [&str; 5] = [
@@ -128,7 +111,7 @@ impl Job {
 
     fn header(self) -> Vec<&'static str> {
         let results: &[&str] = match self {
-            Job::Run => &SUMMARY_COLUMNS,
+            Job::Run => &Summary::COLUMNS,
             Job::Measure => &MEASURE_COLUMNS,
         };
         scenario_columns().chain(results.iter().copied()).collect()
@@ -155,7 +138,7 @@ impl Job {
             Job::Run => {
                 let summary = engine::run(scenario);
                 let steps = (summary.steps + 1) * summary.vehicles as u64;
-                Ok((summary_columns(&summary).to_vec(), steps))
+                Ok((Summary::row(&summary).to_vec(), steps))
             }
             Job::Measure => {
                 let test = StandardTest::default();
@@ -176,26 +159,6 @@ impl Job {
     }
 }
 
-fn summary_columns(s: &Summary) -> [String; 13] {
-    let f = &s.figures;
-    let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
-    [
-        s.cavs.to_string(),
-        s.roles.hv.to_string(),
-        s.roles.lv1.to_string(),
-        s.roles.lv2.to_string(),
-        s.roles.pv.to_string(),
-        f.mean_speed.to_string(),
-        opt(f.fuel_g_per_km),
-        opt(f.co2_g_per_km),
-        opt(f.nox_g_per_km),
-        opt(f.voc_g_per_km),
-        opt(f.pm_g_per_km),
-        f.collisions.to_string(),
-        f.min_gap.to_string(),
-    ]
-}
-
 /// The rows of a results or stability CSV (header checked) and which it is.
 fn read_results(path: &Path) -> anyhow::Result<(Job, Vec<csv::StringRecord>)> {
     let unreadable =
@@ -214,7 +177,7 @@ fn read_results(path: &Path) -> anyhow::Result<(Job, Vec<csv::StringRecord>)> {
              then {} (results.csv) or {} (stability.csv)",
             path.display(),
             scenario_columns().take(3).collect::<Vec<_>>().join(","),
-            SUMMARY_COLUMNS.join(","),
+            Summary::COLUMNS.join(","),
             MEASURE_COLUMNS.join(",")
         )));
     };
@@ -301,32 +264,61 @@ fn run(args: Args) -> anyhow::Result<()> {
         rows.len(),
         todo.len()
     );
-    let mut file = OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&results)?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.unwrap_or(0))
+        .build()?;
+    crate::signals::install()?;
+    let started = Instant::now();
+    let (written, vehicle_steps) = run_rows(&todo, job, &results, &pool)?;
+    if let Some(signal) = crate::signals::caught() {
+        anyhow::bail!(
+            "interrupted by {signal} after {written} of {} rows; {} holds them, and the same \
+             command goes on from there",
+            todo.len(),
+            results.display()
+        );
+    }
+    let seconds = started.elapsed().as_secs_f64();
+    eprintln!(
+        "{} runs in {seconds:.1} s: {:.1} M vehicle-steps/s on {} threads; results in {}",
+        todo.len(),
+        vehicle_steps as f64 / seconds.max(1e-9) / 1e6,
+        pool.current_num_threads(),
+        results.display()
+    );
+    match (args.no_plot, job) {
+        (false, Job::Run) => paper_figures(&rows, &out),
+        _ => Ok(()),
+    }
+}
+
+/// Runs the rows `todo` of `job` on `pool`, appending each to `results` as
+/// it finishes (the header first, to a new file), with a progress bar;
+/// after a signal the rows under way finish and no new one starts. The rows
+/// written and their vehicle-steps.
+fn run_rows(
+    todo: &[(&sweep::Row, &Scenario)],
+    job: Job,
+    results: &Path,
+    pool: &rayon::ThreadPool,
+) -> anyhow::Result<(u64, u64)> {
+    let mut file = OpenOptions::new().create(true).append(true).open(results)?;
     if file.metadata()?.len() == 0 {
         writeln!(file, "{}", job.header().join(","))?;
     }
     let mut writer = csv::WriterBuilder::new()
         .has_headers(false)
         .from_writer(file);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.jobs.unwrap_or(0))
-        .build()?;
     let bar = indicatif::ProgressBar::new(todo.len() as u64);
     bar.set_style(indicatif::ProgressStyle::with_template(
         "{bar:30} {pos}/{len} runs  {per_sec}  eta {eta}  {msg}",
     )?);
-    crate::signals::install()?;
-    let started = Instant::now();
     let failed = std::sync::atomic::AtomicBool::new(false);
     let (sender, receiver) = mpsc::channel::<Result<(Vec<String>, u64), String>>();
     let vehicle_steps = std::thread::scope(|scope| -> anyhow::Result<u64> {
         scope.spawn(|| {
             pool.install(|| {
                 todo.par_iter().for_each_with(sender, |sender, (row, run)| {
-                    // After a signal the rows under way finish; no new one starts.
                     if crate::signals::caught().is_some() || failed.load(Ordering::Relaxed) {
                         return;
                     }
@@ -353,28 +345,13 @@ fn run(args: Args) -> anyhow::Result<()> {
         Ok(total)
     })?;
     bar.finish_and_clear();
-    if let Some(signal) = crate::signals::caught() {
-        anyhow::bail!(
-            "interrupted by {signal} after {} of {} rows; {} holds them, and the same \
-             command goes on from there",
-            bar.position(),
-            todo.len(),
-            results.display()
-        );
-    }
-    let seconds = started.elapsed().as_secs_f64();
-    eprintln!(
-        "{} runs in {seconds:.1} s: {:.1} M vehicle-steps/s on {} threads; results in {}",
-        todo.len(),
-        vehicle_steps as f64 / seconds.max(1e-9) / 1e6,
-        pool.current_num_threads(),
-        results.display()
-    );
-    if args.no_plot {
-        return Ok(());
-    }
-    // The paper's figures draw a line per strategy over p and density; a
-    // grid that varies other axes would fold its rows into those lines.
+    Ok((bar.position(), vehicle_steps))
+}
+
+/// The paper's figures of a sweep in `out`, which draw a line per strategy
+/// over p and density: a grid that varies other axes would fold its rows
+/// into those lines, and gets none.
+fn paper_figures(rows: &[sweep::Row], out: &Path) -> anyhow::Result<()> {
     let mut values: BTreeMap<&str, BTreeSet<&str>> = BTreeMap::new();
     for (key, value) in rows.iter().flat_map(|row| &row.axes) {
         values.entry(key).or_default().insert(value);
@@ -382,9 +359,9 @@ fn run(args: Args) -> anyhow::Result<()> {
     let other = values.iter().find(|(key, values)| {
         values.len() > 1 && !["strategy", "penetration", "density"].contains(key)
     });
-    match (job, other) {
-        (Job::Run, None) => figures(&out),
-        (Job::Run, Some((axis, _))) => {
+    match other {
+        None => figures(out),
+        Some((axis, _)) => {
             eprintln!(
                 "no figures: the paper's figures vary strategy, penetration and density only, \
                  and this grid varies `{axis}`; draw its columns with `platoon sweep chart` \
@@ -392,7 +369,6 @@ fn run(args: Args) -> anyhow::Result<()> {
             );
             Ok(())
         }
-        (Job::Measure, _) => Ok(()),
     }
 }
 

@@ -49,7 +49,7 @@ impl StepRule {
     pub fn received(&self, vehicle: &Vehicle, initial: &[Kinematics]) -> Received {
         let sources = match self.link.is_ideal() {
             true => Vec::new(),
-            false => vehicle.inputs.v2v_sources(vehicle.id),
+            false => vehicle.inputs.reads(vehicle.id),
         };
         Received::new(sources, |j| initial[j as usize])
     }

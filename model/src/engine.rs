@@ -125,6 +125,46 @@ pub struct Summary {
 }
 
 impl Summary {
+    /// The summary's columns in a sweep's results, after the scenario's
+    /// ([`crate::sweep::scenario_columns`]): the counts, then the figures.
+    pub const COLUMNS: [&'static str; 13] = [
+        "cavs",
+        "HV",
+        "LV1",
+        "LV2",
+        "PV",
+        "mean_speed",
+        "fuel_g_per_km",
+        "co2_g_per_km",
+        "nox_g_per_km",
+        "voc_g_per_km",
+        "pm_g_per_km",
+        "collisions",
+        "min_gap",
+    ];
+
+    /// The values of [`Summary::COLUMNS`], as a results row writes them
+    /// (an undefined figure as an empty cell).
+    pub fn row(&self) -> [String; 13] {
+        let f = &self.figures;
+        let opt = |x: Option<f64>| x.map_or(String::new(), |x| x.to_string());
+        [
+            self.cavs.to_string(),
+            self.roles.hv.to_string(),
+            self.roles.lv1.to_string(),
+            self.roles.lv2.to_string(),
+            self.roles.pv.to_string(),
+            f.mean_speed.to_string(),
+            opt(f.fuel_g_per_km),
+            opt(f.co2_g_per_km),
+            opt(f.nox_g_per_km),
+            opt(f.voc_g_per_km),
+            opt(f.pm_g_per_km),
+            f.collisions.to_string(),
+            f.min_gap.to_string(),
+        ]
+    }
+
     /// The summary of a run from its per-vehicle sums.
     pub fn new(scenario: &Scenario, roster: &Roster, totals: &[Totals]) -> Summary {
         Summary {
@@ -178,6 +218,22 @@ mod tests {
     use super::*;
     use crate::laws::Idm;
     use crate::update::V_MAX;
+
+    #[test]
+    fn a_results_row_holds_the_summarys_own_values() {
+        let summary = run(&scenario(&["duration=20", "warmup=10", "penetration=0.4"]));
+        let json = serde_json::to_value(&summary).unwrap();
+        for (column, cell) in Summary::COLUMNS.iter().zip(summary.row()) {
+            let value = match *column {
+                "HV" | "LV1" | "LV2" | "PV" => &json["roles"][column],
+                _ => &json[column],
+            };
+            match value.as_f64() {
+                None => assert_eq!((cell.as_str(), value), ("", &serde_json::Value::Null)),
+                Some(number) => assert_eq!(cell.parse::<f64>(), Ok(number), "{column}"),
+            }
+        }
+    }
 
     fn scenario(sets: &[&str]) -> Scenario {
         let mut s = Scenario::default();

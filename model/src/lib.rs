@@ -24,6 +24,7 @@ pub mod amplification;
 pub mod classes;
 pub mod composition;
 pub mod engine;
+pub mod ids;
 pub mod keys;
 pub mod laws;
 pub mod metrics;

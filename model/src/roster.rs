@@ -35,7 +35,9 @@ pub struct Inputs {
 
 impl Inputs {
     /// The ids of the other vehicles whose states these inputs need, sorted,
-    /// without duplicates: what a vehicle node subscribes to.
+    /// without duplicates: what a vehicle node subscribes to, and what
+    /// reaches it by V2V (docs/model.md section 10: the predecessor, for its
+    /// acceleration, the leader, the vehicles of the gap behind).
     pub(crate) fn reads(&self, own: u32) -> Vec<u32> {
         let mut ids = vec![self.predecessor];
         ids.extend(self.leader);
@@ -46,13 +48,6 @@ impl Inputs {
         ids.sort_unstable();
         ids.dedup();
         ids
-    }
-
-    /// The vehicles whose states reach `own` by V2V (docs/model.md section 10): the
-    /// predecessor (for its acceleration), the leader, the vehicles of the
-    /// gap behind. Sorted, without `own`.
-    pub(crate) fn v2v_sources(&self, own: u32) -> Vec<u32> {
-        self.reads(own)
     }
 
     /// The situation of vehicle `own` at one step: `sensed(id)` gives the

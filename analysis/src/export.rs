@@ -10,8 +10,8 @@ use mcap::records::MessageHeader;
 use platoon_messages::{codec, Control, Tick, VehicleState};
 use serde_json::json;
 
-use crate::steps::{for_each_step, StepsRead};
-use crate::{Kind, RecordingError, RecordingReader};
+use platoon_recordings::steps::{for_each_step, StepsRead};
+use platoon_recordings::{Kind, RecordingError, RecordingReader};
 
 fn io(path: &Path) -> impl Fn(std::io::Error) -> RecordingError + '_ {
     move |source| RecordingError::Io {
@@ -95,8 +95,12 @@ pub fn json_mcap(recording: &Path, out: &Path) -> Result<u64, RecordingError> {
         path: name.clone(),
         reason: source,
     };
-    let mut writer =
-        crate::writer::create_mcap(crate::writer::create_file(out)?, &spec, None).map_err(mcap)?;
+    let mut writer = platoon_recordings::writer::create_mcap(
+        platoon_recordings::writer::create_file(out)?,
+        &spec,
+        None,
+    )
+    .map_err(mcap)?;
     let mut schemas: HashMap<&'static str, u16> = HashMap::new();
     let mut channels: HashMap<String, u16> = HashMap::new();
     let mut written = 0u64;

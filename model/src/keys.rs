@@ -740,10 +740,10 @@ pub static KEYS: [Key; 56] = [
 ];
 
 /// A list of vehicle ids: one id, an array of ids, or text with ids and
-/// ranges (`"3,7-9"`; `"none"` or `""` for none). Sorted, each once.
+/// ranges (`"3,7-9"`, read by [`crate::ids::parse`]; `"none"` or `""` for
+/// none). Sorted, each once.
 fn vehicle_ids(value: &toml::Value) -> Result<Vec<u32>, String> {
     let expected = || "vehicle ids: 3, [3, 7] or \"3,7-9\"".to_string();
-    let one = |text: &str| text.trim().parse::<u32>().map_err(|_| expected());
     let mut ids: Vec<u32> = match value {
         toml::Value::Integer(_) => vec![count(value).map_err(|_| expected())?],
         toml::Value::Array(items) => items
@@ -752,19 +752,7 @@ fn vehicle_ids(value: &toml::Value) -> Result<Vec<u32>, String> {
             .collect::<Result<_, _>>()?,
         toml::Value::String(text) if matches!(text.trim(), "" | "none") => Vec::new(),
         toml::Value::String(text) => {
-            let mut ids = Vec::new();
-            for part in text.split(',') {
-                let (first, last) = match part.split_once('-') {
-                    Some((a, b)) => (one(a)?, one(b)?),
-                    None => (one(part)?, one(part)?),
-                };
-                // Bounded before it is listed: ids past N fail the check.
-                if last < first || last - first >= MAX_VEHICLES {
-                    return Err(expected());
-                }
-                ids.extend(first..=last);
-            }
-            ids
+            crate::ids::parse(text, MAX_VEHICLES as usize).map_err(|_| expected())?
         }
         _ => return Err(expected()),
     };
@@ -778,11 +766,11 @@ fn vehicle_ids(value: &toml::Value) -> Result<Vec<u32>, String> {
     Ok(ids)
 }
 
-/// Vehicle ids as `vehicle_ids` reads them back: `3,7,8` or `none`.
+/// Vehicle ids as `vehicle_ids` reads them back: `3,7-8` or `none`.
 fn show_ids(ids: &[u32]) -> String {
     match ids {
         [] => "none".into(),
-        _ => ids.iter().map(u32::to_string).collect::<Vec<_>>().join(","),
+        _ => crate::ids::format(ids),
     }
 }
 

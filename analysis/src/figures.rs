@@ -8,8 +8,8 @@ use platoon_model::update::V_MAX;
 use platoon_model::waves::Waves;
 
 use crate::plot::{self, Chart, PlotError, Series, PALETTE};
-use crate::steps::for_each_step;
-use crate::{RecordingError, RecordingReader};
+use platoon_recordings::steps::for_each_step;
+use platoon_recordings::{RecordingError, RecordingReader};
 
 /// Which figure of a recording.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -13,8 +13,8 @@ use platoon_model::run::RunSpec;
 use platoon_model::waves::{WaveReport, Waves};
 use serde::Serialize;
 
-use crate::steps::for_each_step;
-use crate::{RecordingError, RecordingReader};
+use platoon_recordings::steps::for_each_step;
+use platoon_recordings::{RecordingError, RecordingReader};
 
 /// What a recording says about its run.
 #[derive(Debug, Clone, Serialize)]
