@@ -20,13 +20,12 @@ use zenoh::pubsub::Publisher;
 use zenoh::Session;
 
 use crate::bus::{forward, forward_decoded, lockstep_publisher, on_presence, zerr, LocalStates};
-use crate::{vehicle_node, ClockId, Malformed, RECORDER_NODE};
+use crate::lifecycle::{self, NodeName};
+use crate::{ClockId, Malformed};
 
-/// How patient the clock is.
+/// How patient the clock is, and how many observers it waits for.
 #[derive(Debug, Clone)]
 pub struct ClockOptions {
-    /// Whether a recorder must be ready before the first step.
-    pub expect_recorder: bool,
     /// How long every node has to appear and answer the handshake.
     pub startup_timeout: Duration,
     /// How long a step may wait for its states before the run fails.
@@ -39,7 +38,6 @@ pub struct ClockOptions {
 impl Default for ClockOptions {
     fn default() -> Self {
         ClockOptions {
-            expect_recorder: false,
             startup_timeout: Duration::from_secs(60),
             step_timeout: Duration::from_secs(10),
             observers: 0,
@@ -80,10 +78,10 @@ pub struct ClockReport {
 
 enum Event {
     State(VehicleState),
-    Ready(String),
+    Ready(NodeName),
     /// A node's liveliness token appeared (`observer/x`, `vehicle/3`).
-    Arrived(String),
-    Left(String),
+    Arrived(NodeName),
+    Left(NodeName),
     /// A node ended the run with an error (a host whose controller broke
     /// the protocol).
     Failed(String),
@@ -106,7 +104,8 @@ pub struct Finished<'a> {
 }
 
 /// Runs the clock of `spec` on `session`, hearing the states of the hosts
-/// on that session through `local` if they deliver there. `progress` is
+/// on that session through `local` if they deliver there; with `recorder`,
+/// a recorder must be ready before the first step and stay. `progress` is
 /// told every finished step; `cancel` (a signal, whose name it gives)
 /// aborts the run. A failure once the clock is on the bus (in the
 /// handshake or a step) is told to every node (`Control::Error`) before
@@ -116,6 +115,7 @@ pub async fn run(
     local: Option<&LocalStates>,
     spec: &RunSpec,
     options: &ClockOptions,
+    recorder: bool,
     mut progress: impl FnMut(Finished),
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<ClockReport> {
@@ -126,13 +126,14 @@ pub async fn run(
     let _listening = listen(session, local, run, id, events).await?;
     let _token = session
         .liveliness()
-        .declare_token(topics::alive(run, "clock"))
+        .declare_token(NodeName::Clock.key(run))
         .await
         .map_err(zerr)?;
     let n = spec.roster.ring.vehicles as usize;
     let mut clock = Clock {
         spec,
         options,
+        expect_recorder: recorder,
         id,
         inbox,
         ticks: lockstep_publisher(session, topics::clock(run)).await?,
@@ -158,7 +159,7 @@ pub async fn refuse_a_second_clock(session: &Session, run: &str) -> anyhow::Resu
         bail!(
             "run {run} already has a clock on this network (its token {} is live): \
              choose another --run",
-            topics::alive(run, "clock")
+            NodeName::Clock.key(run)
         );
     }
     Ok(())
@@ -169,7 +170,7 @@ pub async fn refuse_a_second_clock(session: &Session, run: &str) -> anyhow::Resu
 pub async fn has_a_clock(session: &Session, run: &str) -> anyhow::Result<bool> {
     let replies = session
         .liveliness()
-        .get(topics::alive(run, "clock"))
+        .get(NodeName::Clock.key(run))
         .timeout(Duration::from_millis(500))
         .await
         .map_err(zerr)?;
@@ -207,7 +208,12 @@ async fn listen(
         topics::ready(run),
         None,
         events.clone(),
-        |ready: Ready, _| Some(Event::Ready(ready.node)),
+        move |ready: Ready, _| {
+            Some(match ready.node.parse() {
+                Ok(node) => Event::Ready(node),
+                Err(unknown) => malformed("ready", format!("{unknown}")),
+            })
+        },
         malformed,
     )
     .await?;
@@ -228,12 +234,14 @@ async fn listen(
         },
     )
     .await?;
-    let prefix = topics::alive(run, "");
-    let presence = on_presence(session, topics::alive_all(run), true, move |key, alive| {
-        let node = key.strip_prefix(&prefix).unwrap_or("?").to_string();
-        let _ = events.send(match alive {
-            true => Event::Arrived(node),
-            false => Event::Left(node),
+    let run = run.to_string();
+    let presence = on_presence(session, topics::alive_all(&run), true, move |key, alive| {
+        let _ = events.send(match (NodeName::of_key(&run, key), alive) {
+            (Some(Ok(node)), true) => Event::Arrived(node),
+            (Some(Ok(node)), false) => Event::Left(node),
+            // A token that names no node of a run is no node of this one.
+            (Some(Err(unknown)), _) => malformed("alive", unknown.to_string()),
+            (None, _) => malformed("alive", format!("a token outside the run: {key}")),
         });
     })
     .await?;
@@ -244,6 +252,8 @@ async fn listen(
 struct Clock<'a> {
     spec: &'a RunSpec,
     options: &'a ClockOptions,
+    /// A recorder must be ready before the first step and stay.
+    expect_recorder: bool,
     /// Attached to every tick and control message ([`crate::Follow`]).
     id: ClockId,
     inbox: mpsc::UnboundedReceiver<Event>,
@@ -304,9 +314,11 @@ impl Clock<'_> {
         cancel: &mut Pin<&mut impl Future<Output = String>>,
     ) -> anyhow::Result<()> {
         let n = self.lockstep.states.len() as u32;
-        let mut expected: BTreeSet<String> = (0..n).map(vehicle_node).collect();
-        if self.options.expect_recorder {
-            expected.insert(RECORDER_NODE.to_string());
+        // By name, so "no answer from" lists them as their tokens sort.
+        let mut expected: BTreeSet<String> =
+            (0..n).map(|id| NodeName::Vehicle(id).to_string()).collect();
+        if self.expect_recorder {
+            expected.insert(NodeName::Recorder.to_string());
         }
         let wanted = self.options.observers as usize;
         let timeout = self.options.startup_timeout;
@@ -330,17 +342,14 @@ impl Clock<'_> {
                 event = self.inbox.recv() => match event {
                     Some(Event::State(s)) => self.receive(&s, 0)?,
                     Some(Event::Ready(node)) => {
-                        self.recorder_ready |= node == RECORDER_NODE;
-                        expected.remove(&node);
+                        self.recorder_ready |= node == NodeName::Recorder;
+                        expected.remove(&node.to_string());
                     }
-                    Some(Event::Arrived(node)) if node.starts_with(OBSERVER) => {
-                        self.observers.insert(node);
+                    Some(Event::Arrived(NodeName::Observer(name))) => {
+                        self.observers.insert(name);
                     }
                     Some(Event::Arrived(_)) => {}
-                    Some(Event::Left(node)) => {
-                        self.recorder_left |= node == RECORDER_NODE;
-                        self.observers.remove(&node);
-                    }
+                    Some(Event::Left(node)) => self.left_quietly(&node),
                     Some(Event::Failed(message)) => bail!("{message}"),
                     Some(Event::Malformed { key, what }) => self.malformed.note("the clock", &key, &what),
                     None => bail!("the session closed"),
@@ -396,26 +405,25 @@ impl Clock<'_> {
                 }
                 Ok(Some(Event::State(s))) => self.receive(&s, next)?,
                 // A recorder the run does not wait for may come and go.
-                // `vehicle/3`, or a host's `vehicles/0-99`.
                 Ok(Some(Event::Left(node)))
-                    if node.starts_with("vehicle")
-                        || (node == RECORDER_NODE && self.options.expect_recorder) =>
+                    if node.is_vehicle()
+                        || (node == NodeName::Recorder && self.expect_recorder) =>
                 {
-                    self.recorder_left |= node == RECORDER_NODE;
-                    bail!("{} left the run at step {next}", node.replace('/', " "))
+                    self.left_quietly(&node);
+                    bail!("{} left the run at step {next}", node.spoken())
                 }
-                Ok(Some(Event::Left(node))) if node.starts_with(CONTROLLER) => {
-                    let id = &node[CONTROLLER.len()..];
+                Ok(Some(Event::Left(NodeName::Controller(id)))) => {
                     bail!("the controller of vehicle {id} left the run at step {next}")
                 }
-                Ok(Some(Event::Left(node))) if node.starts_with(OBSERVER) => {
-                    tracing::warn!("{} left the run at step {next}", node.replace('/', " "));
-                    self.observers.remove(&node);
+                Ok(Some(Event::Left(node))) => {
+                    if let NodeName::Observer(_) = node {
+                        tracing::warn!("{} left the run at step {next}", node.spoken());
+                    }
+                    self.left_quietly(&node);
                 }
-                Ok(Some(Event::Left(node))) => self.recorder_left |= node == RECORDER_NODE,
                 Ok(Some(Event::Failed(message))) => bail!("{message}"),
-                Ok(Some(Event::Arrived(node))) if node.starts_with(OBSERVER) => {
-                    self.observers.insert(node);
+                Ok(Some(Event::Arrived(NodeName::Observer(name)))) => {
+                    self.observers.insert(name);
                 }
                 Ok(Some(Event::Ready(_) | Event::Arrived(_))) => {}
                 Ok(Some(Event::Malformed { key, what })) => {
@@ -425,6 +433,18 @@ impl Clock<'_> {
             }
         }
         Ok(())
+    }
+
+    /// Notes a departure that ends nothing by itself: the recorder's (a
+    /// run that waits for it ends when it leaves mid-run), an observer's.
+    fn left_quietly(&mut self, node: &NodeName) {
+        match node {
+            NodeName::Recorder => self.recorder_left = true,
+            NodeName::Observer(name) => {
+                self.observers.remove(name);
+            }
+            _ => {}
+        }
     }
 
     /// A state for the step being collected; a different second state of
@@ -455,10 +475,10 @@ impl Clock<'_> {
             .iter()
             .take(10)
             .map(|node| {
-                let external = node
-                    .strip_prefix("vehicle/")
-                    .and_then(|id| id.parse::<usize>().ok())
-                    .is_some_and(|id| self.spec.roster.vehicles[id].external);
+                let external = match node.parse::<NodeName>() {
+                    Ok(NodeName::Vehicle(id)) => self.spec.roster.vehicles[id as usize].external,
+                    _ => false,
+                };
                 match external {
                     true => format!("{node} (external: no command from its controller for its step-0 observation)"),
                     false => node.clone(),
@@ -517,8 +537,7 @@ impl Clock<'_> {
     /// at once could drop those still queued while Stop, published on
     /// another thread, got through.
     async fn see_them_off(&mut self) {
-        let mut recorder =
-            self.options.expect_recorder && self.recorder_ready && !self.recorder_left;
+        let mut recorder = self.expect_recorder && self.recorder_ready && !self.recorder_left;
         if self.options.observers == 0 {
             self.observers.clear();
         }
@@ -528,8 +547,8 @@ impl Clock<'_> {
         let left = async {
             while let Some(event) = self.inbox.recv().await {
                 if let Event::Left(node) = event {
-                    recorder &= node != RECORDER_NODE;
-                    self.observers.remove(&node);
+                    recorder &= node != NodeName::Recorder;
+                    self.left_quietly(&node);
                     if !recorder && self.observers.is_empty() {
                         return;
                     }
@@ -544,13 +563,6 @@ impl Clock<'_> {
     }
 }
 
-/// The liveliness token of an outside observer: `alive/observer/<name>`.
-pub const OBSERVER: &str = "observer/";
-
-/// The liveliness token of an external vehicle's controller:
-/// `alive/controller/<id>`.
-pub const CONTROLLER: &str = "controller/";
-
 /// The pause after the first Hello; each next one doubles, up to
 /// [`HELLO_LAST`].
 const HELLO_FIRST: Duration = Duration::from_millis(20);
@@ -558,9 +570,10 @@ const HELLO_FIRST: Duration = Duration::from_millis(20);
 /// The longest pause between Hellos.
 const HELLO_LAST: Duration = Duration::from_millis(500);
 
-/// How long the clock waits for the recorder to leave at the end: longer
-/// than the recorder waits for the last states.
+/// How long the clock waits for the recorder and observers to leave at
+/// the end: longer than they wait for the last states.
 const FAREWELL: Duration = Duration::from_secs(5);
+const _: () = assert!(FAREWELL.as_millis() > lifecycle::GRACE.as_millis());
 
 /// What became of a state the clock received.
 enum Receipt {

@@ -8,7 +8,6 @@
 
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 use anyhow::Context;
 use platoon_messages::{codec, topics, Command, Control, Observation};
@@ -17,18 +16,15 @@ use tokio::sync::watch;
 use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample, zerr};
-use crate::clock::CONTROLLER;
-use crate::{end_once, ClockId, Ended, Follow};
-
-/// How long the controller waits, once the clock's token is gone, for what
-/// the clock sent before it left: the token's end can reach the controller
-/// ahead of Stop and the last observation (docs/protocol.md, the tokens).
-const CLOCK_LEFT_GRACE: Duration = Duration::from_secs(1);
+use crate::lifecycle::{self, News, NodeName, RunEnd, Wants};
+use crate::{ClockId, Ended, Follow};
 
 /// Drives vehicles `ids` of `spec`'s run until the run ends: `control` gets
 /// every observation (of any of them: its `id` says which) and returns the
 /// acceleration to command (m/s², before clamping). It runs on Zenoh's
-/// receiving thread: it must not block.
+/// receiving thread: it must not block. The run is over by
+/// [`lifecycle`]'s rule; its last step is in once a vehicle of the
+/// controller's has been observed at it.
 pub async fn drive(
     session: &Session,
     spec: &RunSpec,
@@ -37,11 +33,11 @@ pub async fn drive(
 ) -> anyhow::Result<Ended> {
     let run = spec.run.as_str();
     let last = spec.scenario.steps();
-    // The highest step observed: the clock's token may vanish before its
-    // Stop arrives, which after the last step is no abort.
+    // The highest step observed, to name where a clock that left did.
     let observed = Arc::new(AtomicU64::new(0));
-    let (ended, mut end) = watch::channel(None::<Ended>);
-    let finish = move |why: Ended| end_once(&ended, why);
+    let (end, mut news) = watch::channel(RunEnd::new(Wants::Verdict));
+    let end = Arc::new(end);
+    let tell = move |news: News| lifecycle::tell(&end, news);
     let mut commands = std::collections::BTreeMap::new();
     for &id in ids {
         commands.insert(
@@ -51,7 +47,7 @@ pub async fn drive(
     }
     let control = std::sync::Mutex::new(control);
     let answer = {
-        let finish = finish.clone();
+        let tell = tell.clone();
         let observed = observed.clone();
         move |key: &str, payload: &[u8]| {
             let observation = match codec::decode::<Observation>(payload) {
@@ -62,6 +58,9 @@ pub async fn drive(
                 return tracing::warn!("ignored an observation of vehicle {}", observation.id);
             };
             observed.fetch_max(observation.step, Ordering::Relaxed);
+            if observation.step >= last {
+                tell(News::AllIn);
+            }
             let acceleration = match control.lock() {
                 Ok(mut control) => control(&observation),
                 Err(_) => return,
@@ -71,7 +70,7 @@ pub async fn drive(
                 acceleration,
             };
             if let Err(e) = publisher.put(codec::encode(&command)).wait() {
-                finish(Ended::Aborted(format!("publishing a command failed: {e}")));
+                tell(News::Failed(format!("publishing a command failed: {e}")));
             }
         }
     };
@@ -83,7 +82,7 @@ pub async fn drive(
         subscriptions.push(on_sample(session, key, move |k, p, _| answer(k, p)).await?);
     }
     let ends = {
-        let finish = finish.clone();
+        let tell = tell.clone();
         let follow = Mutex::new(Follow::default());
         move |_: &str, payload: &[u8], from: Option<ClockId>| {
             let Ok(control) = codec::decode::<Control>(payload) else {
@@ -94,45 +93,29 @@ pub async fn drive(
                 return;
             }
             match control {
-                Control::Stop => finish(Ended::Stopped),
-                Control::Error { message } => finish(Ended::Aborted(message)),
+                Control::Stop => tell(News::Stop),
+                Control::Error { message } => tell(News::Error(message)),
                 _ => {}
             }
         }
     };
     subscriptions.push(on_sample(session, topics::control(run), ends).await?);
-    let (left, mut clock_left) = watch::channel(false);
-    let clock = on_departure(session, topics::alive(run, "clock"), move |_| {
-        let _ = left.send(true);
+    let clock = on_departure(session, NodeName::Clock.key(run), move |_| {
+        tell(News::ClockLeft)
     })
     .await?;
     let mut tokens = Vec::new();
     for &id in ids {
         let token = session
             .liveliness()
-            .declare_token(topics::alive(run, &format!("{CONTROLLER}{id}")))
+            .declare_token(NodeName::Controller(id).key(run))
             .await
             .map_err(zerr)
             .context("announcing the controller")?;
         tokens.push(token);
     }
-    let mut end_after_clock = end.clone();
-    let ended = tokio::select! {
-        ended = end.wait_for(Option::is_some) => match ended {
-            Ok(ended) => ended.clone().expect("waited for an end"),
-            Err(_) => Ended::Aborted("the session closed".into()),
-        },
-        Ok(_) = clock_left.wait_for(|&left| left) => {
-            let waited = end_after_clock.wait_for(Option::is_some);
-            match tokio::time::timeout(CLOCK_LEFT_GRACE, waited).await {
-                Ok(Ok(ended)) => ended.clone().expect("waited for an end"),
-                _ => match observed.load(Ordering::Relaxed) {
-                    step if step >= last => Ended::Stopped,
-                    step => Ended::Aborted(format!("the clock left the run at step {step}")),
-                },
-            }
-        }
-    };
+    let verdict = lifecycle::settle(&mut news).await;
+    let ended = verdict.ended(Some(observed.load(Ordering::Relaxed)));
     drop((subscriptions, clock, tokens));
     Ok(ended)
 }

@@ -40,8 +40,9 @@ use zenoh::{Session, Wait};
 use crate::bus::{
     lockstep_publisher, lockstep_publisher_to, on_departure, on_sample, LocalStates, StatesWatched,
 };
+use crate::lifecycle::{self, News, NodeName, RunEnd, Wants};
 use crate::vehicle::{Shared, Vehicle};
-use crate::{declare_presence, end_once, vehicle_node, ClockId, Ended, Follow, Malformed};
+use crate::{declare_presence, ClockId, Ended, Follow, Malformed};
 
 /// A message that reached the host.
 #[derive(Debug)]
@@ -106,8 +107,8 @@ struct Answer {
     clock: Option<ClockId>,
     /// The event was a tick or control message of the run's clock.
     from_clock: bool,
-    /// The run ended for the host.
-    ended: Option<Ended>,
+    /// News of the run's end ([`lifecycle`]).
+    news: Vec<News>,
 }
 
 /// The hosted vehicles' state machines, free of I/O: events in, answers
@@ -220,7 +221,7 @@ impl Host {
         match event {
             Event::State(s) => {
                 if let Err(why) = self.deliver(s.id, s.step, Kinematics::from(&s)) {
-                    answer.ended = Some(Ended::Aborted(why.clone()));
+                    answer.news.push(News::Failed(why.clone()));
                     answer.failure = Some(why);
                 }
             }
@@ -240,7 +241,7 @@ impl Host {
                 Some(&i) => match self.vehicles[i].command(command) {
                     Ok(()) => self.pending.push(i),
                     Err(why) => {
-                        answer.ended = Some(Ended::Aborted(why.clone()));
+                        answer.news.push(News::Failed(why.clone()));
                         answer.failure = Some(why);
                     }
                 },
@@ -266,11 +267,19 @@ impl Host {
                 }
             }
             Event::Control(Control::Start { .. }, _) => {}
-            Event::Control(Control::Stop, _) => answer.ended = Some(Ended::Stopped),
-            Event::Control(Control::Error { message }, _) => {
-                answer.ended = Some(Ended::Aborted(message))
+            Event::Control(Control::Stop, _) => answer.news.push(News::Stop),
+            Event::Control(Control::Error { message }, _) => answer.news.push(News::Error(message)),
+            Event::ClockLeft => {
+                answer.news.push(News::ClockLeft);
+                // The clock leaves once it has every last state: after the
+                // last step it may overtake Stop.
+                if self
+                    .reached()
+                    .is_none_or(|step| step >= self.shared.spec.scenario.steps())
+                {
+                    answer.news.push(News::AllIn);
+                }
             }
-            Event::ClockLeft => answer.ended = Some(self.clock_left()),
             Event::Malformed { key, what } => self.malformed.note(&self.name, &key, &what),
         }
         self.settle(&mut answer);
@@ -306,16 +315,9 @@ impl Host {
         }
     }
 
-    /// The clock's token vanished: after the last step it may overtake
-    /// Stop; before, the run is aborted.
-    fn clock_left(&self) -> Ended {
-        let last = self.shared.spec.scenario.steps();
-        match self.vehicles.iter().map(Vehicle::step).min() {
-            Some(step) if step < last => {
-                Ended::Aborted(format!("the clock left the run at step {step}"))
-            }
-            _ => Ended::Stopped,
-        }
+    /// The step every hosted vehicle has reached, if it hosts any.
+    fn reached(&self) -> Option<u64> {
+        self.vehicles.iter().map(Vehicle::step).min()
     }
 }
 
@@ -340,7 +342,7 @@ struct Node {
     control: Option<Publisher<'static>>,
     /// Each hosted vehicle's `Ready`, encoded once.
     ready_messages: Vec<Vec<u8>>,
-    ended: watch::Sender<Option<Ended>>,
+    end: watch::Sender<RunEnd>,
     /// Answers to Hello, for the thread that publishes them.
     hello_answers: std_mpsc::Sender<Answer>,
     /// When the clock was last heard.
@@ -406,15 +408,13 @@ impl Node {
         self.answer(answer);
     }
 
-    /// Publishes an answer and notes the end it brings.
+    /// Publishes an answer and notes the news of the end it brings.
     fn answer(&self, answer: Answer) {
-        let published = self.publish(&answer);
-        let ended = match published {
-            Err(e) => Some(Ended::Aborted(format!("publishing failed: {e}"))),
-            Ok(()) => answer.ended,
-        };
-        if let Some(ended) = ended {
-            end_once(&self.ended, ended);
+        if let Err(e) = self.publish(&answer) {
+            lifecycle::tell(&self.end, News::Failed(format!("publishing failed: {e}")));
+        }
+        for news in answer.news {
+            lifecycle::tell(&self.end, news);
         }
     }
 
@@ -454,9 +454,9 @@ impl Node {
     }
 }
 
-/// Runs vehicles `ids` of `spec` on `session` until the run stops: the
-/// first end (Stop, Error, the clock leaving, a failed publication) is
-/// every hosted vehicle's. With `silence`, a host that has heard its clock
+/// Runs vehicles `ids` of `spec` on `session` until the run is over by
+/// [`lifecycle`]'s rule (Stop, Error, the clock leaving, or a failure of
+/// the host's own, such as a failed publication), for every hosted vehicle. With `silence`, a host that has heard its clock
 /// and then hears nothing from it for that long leaves the run: its link to
 /// the clock is gone though Zenoh may not say so (a link cut mid-run: Zenoh
 /// then waits for TCP to give up, minutes later). With `local`, the states
@@ -502,7 +502,7 @@ pub async fn run(
         true => None,
         false => Some(lockstep_publisher(&session, topics::control(&run)).await?),
     };
-    let (ended, mut end) = watch::channel(None);
+    let (end, mut news) = watch::channel(RunEnd::new(Wants::Verdict));
     let (hello_answers, answers) = std_mpsc::channel();
     let node = Arc::new(Node {
         host: Mutex::new(host),
@@ -516,52 +516,76 @@ pub async fn run(
             .iter()
             .map(|&id| {
                 codec::encode(&Ready {
-                    node: vehicle_node(id),
+                    node: NodeName::Vehicle(id).to_string(),
                 })
             })
             .collect(),
-        ended,
+        end,
         hello_answers,
         heard: Heard::default(),
     });
     answer_hellos(Arc::downgrade(&node), answers)?;
-    let topics = outside
+    let keys = outside
         .iter()
         .map(|&j| topics::vehicle_state(&run, j))
         .chain(external.keys().map(|&id| topics::command(&run, id)))
         .chain([topics::clock(&run), topics::control(&run)]);
+    let _listening = listen(&session, &run, &node, keys).await?;
+    let heard = node.heard.clone();
+    // Only the callbacks hold the node now: when the session closes and drops
+    // them, the end channel closes too.
+    let hosted = Arc::downgrade(&node);
+    drop(node);
+    let _presence = declare_presence(&session, &run, &ids).await?;
+    Ok(until_over(&mut news, &hosted, &heard, silence).await)
+}
+
+/// The host's subscriptions: `keys` of run `run` (what its vehicles read
+/// from outside, their commands, the clock's ticks and control), and the
+/// clock's token leaving, each delivered to `node`.
+async fn listen(
+    session: &Session,
+    run: &str,
+    node: &Arc<Node>,
+    keys: impl Iterator<Item = String>,
+) -> anyhow::Result<Vec<zenoh::pubsub::Subscriber<()>>> {
     let mut subscriptions = Vec::new();
-    for key in topics {
+    for key in keys {
         let node = node.clone();
-        let run = run.clone();
-        let subscription = on_sample(&session, key, move |key, payload, from| {
+        let run = run.to_string();
+        let subscription = on_sample(session, key, move |key, payload, from| {
             node.deliver(decode_event(&run, key, payload, from))
         });
         subscriptions.push(subscription.await?);
     }
-    let clock_watch = {
-        let node = node.clone();
-        on_departure(&session, topics::alive(&run, "clock"), move |_| {
-            node.deliver(Event::ClockLeft)
-        })
-        .await?
-    };
-    let heard = node.heard.clone();
-    // Only the callbacks hold the node now: when the session closes and drops
-    // them, the end channel closes too.
-    drop(node);
-    let _presence = declare_presence(&session, &run, &ids).await?;
-    let ended = loop {
+    let node = node.clone();
+    let clock = on_departure(session, NodeName::Clock.key(run), move |_| {
+        node.deliver(Event::ClockLeft)
+    });
+    subscriptions.push(clock.await?);
+    Ok(subscriptions)
+}
+
+/// Waits until the run is over for the host ([`lifecycle`]), or, with
+/// `silence`, until the clock, once heard, has said nothing for that long.
+async fn until_over(
+    news: &mut watch::Receiver<RunEnd>,
+    hosted: &std::sync::Weak<Node>,
+    heard: &Heard,
+    silence: Option<Duration>,
+) -> Ended {
+    loop {
         let every = Duration::from_millis(250);
         tokio::select! {
-            ended = end.wait_for(Option::is_some) => break match ended {
-                Ok(ended) => ended.clone().expect("waited for an end"),
-                Err(_) => Ended::Aborted("the session closed".into()),
-            },
+            verdict = lifecycle::settle(news) => {
+                let host = hosted.upgrade();
+                let reached = host.as_ref().and_then(|node| node.host.lock().ok()?.reached());
+                return verdict.ended(reached);
+            }
             _ = tokio::time::sleep(every), if silence.is_some() => {
                 let limit = silence.expect("checked");
                 if let Some(quiet) = heard.silence().filter(|&quiet| quiet > limit) {
-                    break Ended::Aborted(format!(
+                    return Ended::Aborted(format!(
                         "nothing from the clock for {:.1} s (--patience {:.1} s): the link to it is gone",
                         quiet.as_secs_f64(),
                         limit.as_secs_f64()
@@ -569,10 +593,7 @@ pub async fn run(
                 }
             }
         }
-    };
-    drop(subscriptions);
-    drop(clock_watch);
-    Ok(ended)
+    }
 }
 
 /// Publishes the answers to Hello on a thread of their own. A Hello makes
@@ -658,20 +679,17 @@ mod tests {
         let tick = Tick { step: 0, t: 0.0 };
         assert_eq!(host.handle(Event::Tick(tick, other)), Answer::default());
         assert_eq!(host.handle(Event::Tick(tick, None)), Answer::default());
-        assert_eq!(
-            host.handle(Event::Control(Control::Stop, other)).ended,
-            None
-        );
+        assert_eq!(host.handle(Event::Control(Control::Stop, other)).news, []);
         let error = Control::Error {
             message: "forged".into(),
         };
-        assert_eq!(host.handle(Event::Control(error, None)).ended, None);
+        assert_eq!(host.handle(Event::Control(error, None)).news, []);
         assert_eq!(host.malformed.total(), 6);
         // The run's clock still steps and stops the vehicles.
         assert_eq!(host.handle(Event::Tick(tick, CLOCK)).states.len(), 3);
         assert_eq!(
-            host.handle(Event::Control(Control::Stop, CLOCK)).ended,
-            Some(Ended::Stopped)
+            host.handle(Event::Control(Control::Stop, CLOCK)).news,
+            [News::Stop]
         );
     }
 
@@ -682,8 +700,8 @@ mod tests {
             message: "the handshake timed out".into(),
         };
         assert_eq!(
-            host.handle(Event::Control(error, None)).ended,
-            Some(Ended::Aborted("the handshake timed out".into()))
+            host.handle(Event::Control(error, None)).news,
+            [News::Error("the handshake timed out".into())]
         );
     }
 
@@ -724,8 +742,8 @@ mod tests {
             10
         );
         assert_eq!(
-            host.handle(Event::Control(Control::Stop, CLOCK)).ended,
-            Some(Ended::Stopped)
+            host.handle(Event::Control(Control::Stop, CLOCK)).news,
+            [News::Stop]
         );
     }
 
@@ -825,7 +843,7 @@ mod tests {
             wrong.failure.as_deref(),
             Some("a command for vehicle 4 at step 3 while step 1 was due")
         );
-        assert!(matches!(wrong.ended, Some(Ended::Aborted(_))));
+        assert!(matches!(wrong.news[..], [News::Failed(_)]));
         let nan = host.handle(command(1, f64::NAN));
         assert_eq!(
             nan.failure.as_deref(),
@@ -850,9 +868,9 @@ mod tests {
         host.handle(event);
         host.handle(decode_event("t", "platoon/t/clock", &[1, 2], CLOCK));
         assert_eq!(host.malformed.total(), 2);
-        assert_eq!(
-            host.handle(Event::ClockLeft).ended,
-            Some(Ended::Aborted("the clock left the run at step 0".into()))
-        );
+        // The clock left before the last step: an abort, unless Stop or
+        // Error comes within the grace.
+        assert_eq!(host.handle(Event::ClockLeft).news, [News::ClockLeft]);
+        assert_eq!(host.reached(), Some(0));
     }
 }

@@ -22,8 +22,10 @@
 //!    step-(k+1) states are in.
 //! 4. `Control::Stop` (or `Control::Error`): every node exits.
 //!
-//! Nodes announce themselves with liveliness tokens; the clock treats a
-//! token that disappears mid-run as a node that died.
+//! Nodes announce themselves with liveliness tokens, named by
+//! [`lifecycle::NodeName`]; the clock treats a token that disappears mid-run
+//! as a node that died, and every participant decides that the run is over
+//! by one rule ([`lifecycle`]).
 
 #![warn(missing_docs)]
 
@@ -31,6 +33,7 @@ pub mod bus;
 pub mod clock;
 pub mod controller;
 pub mod host;
+pub mod lifecycle;
 mod neighbours;
 pub mod observer;
 pub mod playback;
@@ -46,18 +49,6 @@ pub enum Ended {
     Stopped,
     /// The run was aborted; the text says why.
     Aborted(String),
-}
-
-/// Notes how a node's run ended: the first end counts (a Stop overtaken by
-/// the clock's departure, an Error after a failed publication...).
-pub(crate) fn end_once(slot: &tokio::sync::watch::Sender<Option<Ended>>, ended: Ended) {
-    slot.send_if_modified(|held| {
-        let first = held.is_none();
-        if first {
-            *held = Some(ended);
-        }
-        first
-    });
 }
 
 /// A clock's identity on the bus: its session's Zenoh id, which it attaches
@@ -101,51 +92,24 @@ impl Follow {
     }
 }
 
-/// Node names as they appear in liveliness tokens and `Ready` messages.
-pub(crate) fn vehicle_node(id: u32) -> String {
-    format!("vehicle/{id}")
-}
-
 /// The presence of vehicles `ids` (ascending): a liveliness token for each
-/// run of consecutive ids, `vehicle/<id>` for one, `vehicles/<a>-<b>` for
-/// several, so a host of N vehicles declares one token, not N (each token
-/// is a resource in Zenoh's routing tables, and their number slowed every
-/// publication).
+/// run of consecutive ids ([`lifecycle::NodeName::presence`]).
 pub(crate) async fn declare_presence(
     session: &zenoh::Session,
     run: &str,
     ids: &[u32],
 ) -> anyhow::Result<Vec<zenoh::liveliness::LivelinessToken>> {
     let mut tokens = Vec::new();
-    for (first, last) in consecutive_runs(ids) {
-        let node = match first == last {
-            true => vehicle_node(first),
-            false => format!("vehicles/{first}-{last}"),
-        };
+    for node in lifecycle::NodeName::presence(ids) {
         let token = session
             .liveliness()
-            .declare_token(platoon_messages::topics::alive(run, &node))
+            .declare_token(node.key(run))
             .await
             .map_err(bus::zerr)?;
         tokens.push(token);
     }
     Ok(tokens)
 }
-
-/// The runs of consecutive values in `ids`, as (first, last).
-fn consecutive_runs(ids: &[u32]) -> Vec<(u32, u32)> {
-    let mut runs: Vec<(u32, u32)> = Vec::new();
-    for &id in ids {
-        match runs.last_mut() {
-            Some((_, last)) if last.checked_add(1) == Some(id) => *last = id,
-            _ => runs.push((id, id)),
-        }
-    }
-    runs
-}
-
-/// The recorder's node name.
-pub(crate) const RECORDER_NODE: &str = "recorder";
 
 /// The malformed messages a node ignored, by kind (the topic's last part:
 /// `state`, `clock`, `control`, `ready`). Each kind is logged at its 1st,
@@ -170,22 +134,5 @@ impl Malformed {
     /// Every malformed message noted.
     pub(crate) fn total(&self) -> u64 {
         self.counts.values().sum()
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn presence_is_one_token_per_run_of_consecutive_ids() {
-        assert_eq!(super::consecutive_runs(&[]), []);
-        assert_eq!(super::consecutive_runs(&[4]), [(4, 4)]);
-        assert_eq!(
-            super::consecutive_runs(&[0, 1, 2, 5, 7, 8]),
-            [(0, 2), (5, 5), (7, 8)]
-        );
-        assert_eq!(
-            super::consecutive_runs(&[u32::MAX - 1, u32::MAX]),
-            [(u32::MAX - 1, u32::MAX)]
-        );
     }
 }

@@ -9,7 +9,6 @@
 //! launcher started with `--observers 1` waits for it before the first step.
 
 use std::collections::BTreeMap;
-use std::time::Duration;
 
 use platoon_messages::{topics, Control, Tick, VehicleState};
 use platoon_model::metrics::Metrics;
@@ -19,12 +18,9 @@ use tokio::sync::mpsc;
 use zenoh::Session;
 
 use crate::bus::{forward_decoded, on_departure, zerr};
-use crate::clock::{Finished, OBSERVER};
+use crate::clock::Finished;
+use crate::lifecycle::{News, NodeName, RunEnd, Verdict, Wants};
 use crate::{ClockId, Ended, Follow, Malformed};
-
-/// How long after Stop the observer waits for the last step's states,
-/// which may arrive after it (they take another path).
-const GRACE: Duration = Duration::from_secs(1);
 
 /// Steps gathered at once: a step is complete a few messages after it
 /// began, so more in flight means states of steps long gone (from before
@@ -40,9 +36,10 @@ enum Event {
 }
 
 /// Watches run `spec` on `session` as observer `name`, telling `each` every
-/// complete step, until the run stops (Ok(Stopped), even if its last states
-/// did not come within a second of Stop), fails or its clock leaves, or has
-/// no clock when the watch begins (Ok(Aborted)).
+/// complete step, until the run is over by [`crate::lifecycle`]'s rule: it
+/// stopped (Ok(Stopped), even if its last states did not come within the
+/// grace), failed or its clock left, or it has no clock when the watch
+/// begins (Ok(Aborted)).
 pub async fn watch(
     session: &Session,
     spec: &RunSpec,
@@ -51,42 +48,7 @@ pub async fn watch(
 ) -> anyhow::Result<Ended> {
     let run = spec.run.as_str();
     let (events, mut inbox) = mpsc::unbounded_channel();
-    let malformed = |key: &str, why: String| Event::Malformed(key.into(), why);
-    let _states = forward_decoded(
-        session,
-        topics::all_vehicle_states(run),
-        None,
-        events.clone(),
-        |state, _| Some(Event::State(state)),
-        malformed,
-    )
-    .await?;
-    let _ticks = forward_decoded(
-        session,
-        topics::clock(run),
-        None,
-        events.clone(),
-        |_: Tick, from| Some(Event::Tick(from)),
-        malformed,
-    )
-    .await?;
-    let _control = forward_decoded(
-        session,
-        topics::control(run),
-        None,
-        events.clone(),
-        |control, from| Some(Event::Control(control, from)),
-        malformed,
-    )
-    .await?;
-    let _clock = {
-        let events = events.clone();
-        on_departure(session, topics::alive(run, "clock"), move |_| {
-            let _ = events.send(Event::ClockLeft);
-        })
-        .await?
-    };
-    drop(events);
+    let _listening = listen(session, run, events).await?;
     // A clock that left before the watch on its token began is never
     // heard leaving: ask.
     if !crate::clock::has_a_clock(session, run).await? {
@@ -96,7 +58,7 @@ pub async fn watch(
     }
     let _token = session
         .liveliness()
-        .declare_token(topics::alive(run, &format!("{OBSERVER}{name}")))
+        .declare_token(NodeName::Observer(name.into()).key(run))
         .await
         .map_err(zerr)?;
 
@@ -104,49 +66,50 @@ pub async fn watch(
     let mut follow = Follow::default();
     let mut malformed = Malformed::default();
     let node = format!("observer {name}");
-    let mut ended: Option<Ended> = None;
-    let mut deadline = None;
-    loop {
-        let event = match deadline {
+    let mut end = RunEnd::new(Wants::LastStep);
+    let verdict = loop {
+        let now = tokio::time::Instant::now();
+        if let Some(verdict) = end.settled(now) {
+            break verdict;
+        }
+        let event = match end.deadline() {
             None => inbox.recv().await,
             Some(deadline) => match tokio::time::timeout_at(deadline, inbox.recv()).await {
                 Ok(event) => event,
-                Err(_) => break,
+                Err(_) => continue,
             },
         };
-        match event {
-            None => break,
+        let news = match event {
+            None => break end.closed(),
             Some(Event::State(state)) => {
                 if let Some(step) = gather.offer(&state) {
                     each(gather.finished(step));
                 }
+                gather.seen_last().then_some(News::AllIn)
             }
             Some(Event::Tick(from)) => {
                 follow.admits(true, from);
+                None
             }
             Some(Event::Control(control, from)) => {
                 let binds = matches!(control, Control::Hello);
-                if !follow.admits(binds, from) {
-                    continue;
+                match (follow.admits(binds, from), control) {
+                    (true, Control::Stop) => Some(News::Stop),
+                    (true, Control::Error { message }) => Some(News::Error(message)),
+                    _ => None,
                 }
-                let end = match control {
-                    Control::Stop => Ended::Stopped,
-                    Control::Error { message } => Ended::Aborted(message),
-                    Control::Hello | Control::Start { .. } => continue,
-                };
-                ended.get_or_insert(end);
-                deadline.get_or_insert(tokio::time::Instant::now() + GRACE);
             }
-            Some(Event::ClockLeft) => {
-                deadline.get_or_insert(tokio::time::Instant::now() + GRACE);
+            Some(Event::ClockLeft) => Some(News::ClockLeft),
+            Some(Event::Malformed(key, why)) => {
+                malformed.note(&node, &key, &why);
+                None
             }
-            Some(Event::Malformed(key, why)) => malformed.note(&node, &key, &why),
+        };
+        if let Some(news) = news {
+            end.note(news, tokio::time::Instant::now());
         }
-        if gather.seen_last() && deadline.is_some() {
-            break;
-        }
-    }
-    if ended == Some(Ended::Stopped) && !gather.seen_last() {
+    };
+    if verdict == (Verdict::Complete { all_in: false }) {
         // The run is complete; only its last states did not come in time
         // (a launcher that waits for no observer may close first).
         tracing::warn!(
@@ -154,11 +117,49 @@ pub async fn watch(
             gather.last_seen().map_or("none".into(), |k| k.to_string())
         );
     }
-    Ok(match ended {
-        Some(end) => end,
-        None if gather.seen_last() => Ended::Stopped,
-        None => Ended::Aborted("the clock left the run".into()),
+    Ok(verdict.ended(None))
+}
+
+/// What an observer hears of run `run`, as events: every state, tick and
+/// control message, and the clock's token leaving.
+async fn listen(
+    session: &Session,
+    run: &str,
+    events: mpsc::UnboundedSender<Event>,
+) -> anyhow::Result<[zenoh::pubsub::Subscriber<()>; 4]> {
+    let malformed = |key: &str, why: String| Event::Malformed(key.into(), why);
+    let states = forward_decoded(
+        session,
+        topics::all_vehicle_states(run),
+        None,
+        events.clone(),
+        |state, _| Some(Event::State(state)),
+        malformed,
+    )
+    .await?;
+    let ticks = forward_decoded(
+        session,
+        topics::clock(run),
+        None,
+        events.clone(),
+        |_: Tick, from| Some(Event::Tick(from)),
+        malformed,
+    )
+    .await?;
+    let control = forward_decoded(
+        session,
+        topics::control(run),
+        None,
+        events.clone(),
+        |control, from| Some(Event::Control(control, from)),
+        malformed,
+    )
+    .await?;
+    let clock = on_departure(session, NodeName::Clock.key(run), move |_| {
+        let _ = events.send(Event::ClockLeft);
     })
+    .await?;
+    Ok([states, ticks, control, clock])
 }
 
 /// The states of the steps in flight, free of I/O: states in, complete

@@ -2,7 +2,8 @@
 //! replay. It answers the clock exactly as vehicle nodes do (step-0 states
 //! and `Ready` on Hello, the step-(k+1) states on tick k), but its states come
 //! from the recording, so the recorded traffic does not react to the live
-//! vehicles.
+//! vehicles. It runs on the launcher's session, beside the clock, so of
+//! [`crate::lifecycle`]'s news it hears only Stop and Error.
 
 use std::sync::Arc;
 
@@ -14,7 +15,8 @@ use tokio::sync::mpsc;
 use zenoh::Session;
 
 use crate::bus::{forward, lockstep_publisher, zerr};
-use crate::{declare_presence, vehicle_node, ClockId, Ended, Follow};
+use crate::lifecycle::{News, NodeName, RunEnd, Wants};
+use crate::{declare_presence, ClockId, Ended, Follow};
 
 enum Event {
     Tick(Tick, Option<ClockId>),
@@ -64,9 +66,10 @@ pub async fn run(
             })
             .collect()
     };
+    let mut end = RunEnd::new(Wants::Verdict);
     loop {
         let Some(event) = inbox.recv().await else {
-            return Ok(Ended::Aborted("the session closed".into()));
+            return Ok(end.closed().ended(Some(step)));
         };
         if let Event::Tick(_, from) | Event::Control(_, from) = &event {
             // Hello comes before any tick of its run: only Hello binds.
@@ -84,7 +87,7 @@ pub async fn run(
                 for &id in &ids {
                     ready
                         .put(codec::encode(&Ready {
-                            node: vehicle_node(id),
+                            node: NodeName::Vehicle(id).to_string(),
                         }))
                         .await
                         .map_err(zerr)?;
@@ -99,10 +102,17 @@ pub async fn run(
                     publishers[i].put(message).await.map_err(zerr)?;
                 }
             }
-            Event::Control(Control::Stop, _) => return Ok(Ended::Stopped),
-            Event::Control(Control::Error { message }, _) => return Ok(Ended::Aborted(message)),
+            Event::Control(Control::Stop, _) => {
+                end.note(News::Stop, tokio::time::Instant::now());
+            }
+            Event::Control(Control::Error { message }, _) => {
+                end.note(News::Error(message), tokio::time::Instant::now());
+            }
             Event::Malformed => tracing::warn!("playback ignored a malformed message"),
             _ => {}
+        }
+        if let Some(verdict) = end.settled(tokio::time::Instant::now()) {
+            return Ok(verdict.ended(Some(step)));
         }
     }
 }

@@ -18,7 +18,6 @@ use std::ops::Range;
 use std::path::PathBuf;
 use std::sync::mpsc as std_mpsc;
 use std::sync::{Arc, Mutex};
-use std::time::Duration;
 
 use anyhow::Context;
 use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
@@ -30,7 +29,8 @@ use zenoh::pubsub::Publisher;
 use zenoh::{Session, Wait};
 
 use crate::bus::{lockstep_publisher, on_departure, on_sample_and_local, zerr, LocalStates};
-use crate::{ClockId, Ended, Follow, Malformed, RECORDER_NODE};
+use crate::lifecycle::{self, News, NodeName, RunEnd, Wants};
+use crate::{ClockId, Ended, Follow, Malformed};
 
 /// What the recorder wrote.
 #[derive(Debug, Clone)]
@@ -44,11 +44,6 @@ pub struct RecorderReport {
     /// How the run ended.
     pub ended: Ended,
 }
-
-/// How long the recorder waits for states still in flight after Stop: Stop
-/// can overtake the last states, which reach the clock and the recorder on
-/// different threads.
-const GRACE: Duration = Duration::from_secs(2);
 
 /// How many payload bytes the recorder gathers before it hands them to
 /// the writer thread, at the tick that ends a step: a wake-up of the writer
@@ -87,51 +82,6 @@ impl Batch {
     }
 }
 
-/// How the run is ending, as the callbacks see it. News of each kind can
-/// arrive in any order: the clock's token travels at another priority than
-/// Stop and the states, and may overtake both.
-#[derive(Debug, Clone, Default, PartialEq)]
-struct Ending {
-    /// Stop or Error, and how long to wait for the last states after it.
-    control: Option<(Ended, Duration)>,
-    /// The clock's liveliness token vanished.
-    clock_left: bool,
-    /// Every vehicle's last state is in.
-    all_in: bool,
-}
-
-impl Ending {
-    /// Whether the run is ending: Stop, Error, or the clock gone.
-    fn begun(&self) -> bool {
-        self.control.is_some() || self.clock_left
-    }
-
-    /// How long to wait for the last states once the end has begun.
-    fn grace(&self) -> Duration {
-        self.control.as_ref().map_or(GRACE, |(_, grace)| *grace)
-    }
-
-    /// How the run ended: as Stop or Error said; without either, a clock
-    /// that left once every last state was in ended a complete run, one
-    /// that left before aborted it.
-    fn verdict(&self) -> Ended {
-        match &self.control {
-            Some((ended, _)) => ended.clone(),
-            None if self.all_in => Ended::Stopped,
-            None => Ended::Aborted("the clock left the run".into()),
-        }
-    }
-
-    /// Merges news: the first Stop or Error counts, the rest accumulates.
-    fn merge(&mut self, news: Ending) {
-        if self.control.is_none() {
-            self.control = news.control;
-        }
-        self.clock_left |= news.clock_left;
-        self.all_in |= news.all_in;
-    }
-}
-
 /// The recorder's bookkeeping, free of I/O: messages in, batches out.
 struct Recorder {
     spec: Arc<RunSpec>,
@@ -162,8 +112,8 @@ struct Recorder {
 struct Answer {
     /// Tell the clock the recorder is ready.
     ready: bool,
-    /// The run is ending (or the last states came in).
-    ending: Option<Ending>,
+    /// News of the end: Stop, Error, or every last state in.
+    news: Option<News>,
 }
 
 impl Recorder {
@@ -260,28 +210,21 @@ impl Recorder {
     /// rest is recorded, and Stop or Error starts the ending.
     fn control(&mut self, control: Control, payload: &[u8]) -> Answer {
         let n = self.vehicles();
-        let ended = match control {
+        let news = match control {
             Control::Hello => {
                 return Answer {
                     ready: self.started == n,
-                    ending: None,
+                    news: None,
                 }
             }
-            Control::Stop => Some((Ended::Stopped, GRACE)),
-            Control::Error { message } => Some((Ended::Aborted(message), GRACE / 10)),
+            Control::Stop => Some(News::Stop),
+            Control::Error { message } => Some(News::Error(message)),
             Control::Start { .. } => None,
         };
         let log_time = self.spec.log_time(self.current_step);
         self.batch.push(Channel::Control, log_time, payload);
         self.hand_over();
-        Answer {
-            ready: false,
-            ending: ended.map(|ended| Ending {
-                control: Some(ended),
-                all_in: self.finished == n,
-                ..Ending::default()
-            }),
-        }
+        Answer { ready: false, news }
     }
 
     /// Records each vehicle's state of a step once (vehicles repeat their
@@ -318,10 +261,7 @@ impl Recorder {
         let all_in = state.step == self.spec.scenario.steps() && self.finished == self.vehicles();
         Answer {
             ready: false,
-            ending: all_in.then_some(Ending {
-                all_in: true,
-                ..Ending::default()
-            }),
+            news: all_in.then_some(News::AllIn),
         }
     }
 
@@ -353,15 +293,6 @@ impl Recorder {
         ))
     }
 
-    /// The clock's token vanished.
-    fn clock_left(&self) -> Ending {
-        Ending {
-            clock_left: true,
-            all_in: self.finished == self.vehicles(),
-            ..Ending::default()
-        }
-    }
-
     /// Sends what has gathered to the writer thread.
     fn hand_over(&mut self) {
         if self.batch.records.is_empty() {
@@ -388,7 +319,7 @@ struct Node {
     recorder: Arc<Mutex<Recorder>>,
     ready: Publisher<'static>,
     ready_message: Vec<u8>,
-    ending: watch::Sender<Ending>,
+    end: watch::Sender<RunEnd>,
 }
 
 impl Node {
@@ -404,18 +335,9 @@ impl Node {
                 tracing::warn!("the recorder could not answer Hello: {e}");
             }
         }
-        if let Some(news) = answer.ending {
-            self.update(news);
+        if let Some(news) = answer.news {
+            lifecycle::tell(&self.end, news);
         }
-    }
-
-    /// Merges news of the ending ([`Ending::merge`]).
-    fn update(&self, news: Ending) {
-        self.ending.send_if_modified(|ending| {
-            let before = ending.clone();
-            ending.merge(news);
-            *ending != before
-        });
     }
 }
 
@@ -485,25 +407,22 @@ fn lower_this_threads_priority() {
     }
 }
 
-/// Waits for the run's end (or `cancel`), then until every vehicle's last
-/// state is in or the grace period is over; how the run ended.
+/// Waits for the run's end (or `cancel`), then by [`lifecycle`]'s rule
+/// until every vehicle's last state is in; how the run ended.
 async fn wait_for_end(
-    news: &mut watch::Receiver<Ending>,
+    news: &mut watch::Receiver<RunEnd>,
     cancel: impl std::future::Future<Output = String>,
     writer_failed: &mut oneshot::Receiver<()>,
 ) -> Ended {
-    let grace = tokio::select! {
-        ending = news.wait_for(Ending::begun) => match ending {
-            Ok(ending) => ending.grace(),
-            Err(_) => return Ended::Aborted("the session closed".into()),
+    tokio::select! {
+        begun = news.wait_for(RunEnd::begun) => if begun.is_err() {
+            return Ended::Aborted(lifecycle::SESSION_CLOSED.into());
         },
         why = cancel => return Ended::Aborted(format!("interrupted by {why}")),
         // The writer thread's error says what failed.
         _ = writer_failed => return Ended::Aborted("the recording could not be written".into()),
     };
-    let _ = tokio::time::timeout(grace, news.wait_for(|e| e.all_in)).await;
-    let verdict = news.borrow().verdict();
-    verdict
+    lifecycle::settle(news).await.ended(None)
 }
 
 /// Records run `spec` into `writer` (created first, so that a path that
@@ -527,14 +446,14 @@ pub async fn run(
         thread: writer_thread,
     } = spawn_writer(writer)?;
     let recorder = Arc::new(Mutex::new(Recorder::new(spec.clone(), batches, spare)));
-    let (ending, mut news) = watch::channel(Ending::default());
+    let (end, mut news) = watch::channel(RunEnd::new(Wants::LastStep));
     let node = Arc::new(Node {
         recorder: recorder.clone(),
         ready: lockstep_publisher(&session, topics::ready(&run)).await?,
         ready_message: codec::encode(&Ready {
-            node: RECORDER_NODE.into(),
+            node: NodeName::Recorder.to_string(),
         }),
-        ending,
+        end,
     });
     let all = {
         let node = node.clone();
@@ -548,12 +467,8 @@ pub async fn run(
     };
     let clock_watch = {
         let node = node.clone();
-        on_departure(&session, topics::alive(&run, "clock"), move |_| {
-            if let Ok(recorder) = node.recorder.lock() {
-                let news = recorder.clock_left();
-                drop(recorder);
-                node.update(news)
-            }
+        on_departure(&session, NodeName::Clock.key(&run), move |_| {
+            lifecycle::tell(&node.end, News::ClockLeft)
         })
         .await?
     };
@@ -562,7 +477,7 @@ pub async fn run(
     drop(node);
     let token = session
         .liveliness()
-        .declare_token(topics::alive(&run, RECORDER_NODE))
+        .declare_token(NodeName::Recorder.key(&run))
         .await
         .map_err(zerr)?;
 
@@ -601,6 +516,7 @@ pub async fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::lifecycle::Verdict;
 
     /// The run's clock in these tests.
     const CLOCK: Option<ClockId> = Some([7; 16]);
@@ -737,11 +653,18 @@ mod tests {
         assert_eq!(records, 3 + 1 + 1 + 1);
     }
 
+    /// The news of the end `answers` bring, noted at one moment.
+    fn noted(end: &mut RunEnd, now: tokio::time::Instant, answer: Answer) {
+        if let Some(news) = answer.news {
+            end.note(news, now);
+        }
+    }
+
     #[test]
     fn stop_waits_for_the_last_states() {
         let (mut r, batches) = recorder();
-        let mut ending = Ending::default();
-        assert!(!ending.begun());
+        let now = tokio::time::Instant::now();
+        let mut end = RunEnd::new(Wants::LastStep);
         // A recorder that came late: the last tick, then the last states.
         r.handle(
             &topics::clock("r"),
@@ -750,31 +673,25 @@ mod tests {
         );
         for id in 0..2 {
             let (key, payload) = state(&r, id, 2);
-            assert_eq!(r.handle(&key, &payload, CLOCK).ending, None);
+            assert_eq!(r.handle(&key, &payload, CLOCK).news, None);
         }
         let (key, stop) = control(Control::Stop);
-        let stopping = r
-            .handle(&key, &stop, CLOCK)
-            .ending
-            .expect("Stop begins the end");
-        assert_eq!(stopping.control, Some((Ended::Stopped, GRACE)));
-        assert!(!stopping.all_in);
-        ending.merge(stopping);
-        assert!(ending.begun());
+        let stopping = r.handle(&key, &stop, CLOCK);
+        assert_eq!(stopping.news, Some(News::Stop));
+        noted(&mut end, now, stopping);
+        assert!(end.begun());
+        assert_eq!(end.settled(now), None, "the last state is awaited");
         // Were the grace period over now, the run would not be complete.
         assert_eq!(
             r.missing_last_states().as_deref(),
             Some("the last state (step 2) of vehicle(s) 2 never came")
         );
         let (key, last) = state(&r, 2, 2);
-        let all_in = r
-            .handle(&key, &last, CLOCK)
-            .ending
-            .expect("the last state is news");
-        ending.merge(all_in);
-        assert!(ending.all_in);
+        let all_in = r.handle(&key, &last, CLOCK);
+        assert_eq!(all_in.news, Some(News::AllIn), "the last state is news");
+        noted(&mut end, now, all_in);
         assert_eq!(r.missing_last_states(), None);
-        assert_eq!(ending.verdict(), Ended::Stopped);
+        assert_eq!(end.settled(now), Some(Verdict::Complete { all_in: true }));
         r.finish();
         let count: usize = batches.iter().map(|b| b.records.len()).sum();
         assert_eq!(count, 5);
@@ -785,12 +702,13 @@ mod tests {
         // The token vanishing overtook Stop and the last states (seen with
         // recorders started by hand): the run is complete all the same.
         let (mut r, _batches) = recorder();
-        let mut ending = Ending::default();
-        ending.merge(r.clock_left());
-        assert!(ending.begun());
-        assert_eq!(ending.grace(), GRACE);
+        let now = tokio::time::Instant::now();
+        let mut end = RunEnd::new(Wants::LastStep);
+        end.note(News::ClockLeft, now);
+        assert_eq!(end.deadline(), Some(now + lifecycle::GRACE));
         let aborted = Ended::Aborted("the clock left the run".into());
-        assert_eq!(ending.verdict(), aborted);
+        let at_the_deadline = |end: &RunEnd| end.settled(now + lifecycle::GRACE).unwrap();
+        assert_eq!(at_the_deadline(&end).ended(None), aborted);
         r.handle(
             &topics::clock("r"),
             &codec::encode(&Tick { step: 1, t: 0.1 }),
@@ -798,21 +716,22 @@ mod tests {
         );
         for id in 0..3 {
             let (key, payload) = state(&r, id, 2);
-            if let Some(news) = r.handle(&key, &payload, CLOCK).ending {
-                ending.merge(news);
-            }
+            noted(&mut end, now, r.handle(&key, &payload, CLOCK));
         }
-        assert_eq!(ending.verdict(), Ended::Stopped);
+        assert_eq!(end.settled(now).unwrap().ended(None), Ended::Stopped);
         // A late Stop changes nothing; an Error would have said so.
         let (key, stop) = control(Control::Stop);
-        ending.merge(r.handle(&key, &stop, CLOCK).ending.unwrap());
-        assert_eq!(ending.verdict(), Ended::Stopped);
-        let mut failed = Ending::default();
-        failed.merge(r.clock_left());
+        noted(&mut end, now, r.handle(&key, &stop, CLOCK));
+        assert_eq!(end.settled(now).unwrap().ended(None), Ended::Stopped);
+        let mut failed = RunEnd::new(Wants::LastStep);
+        failed.note(News::ClockLeft, now);
         let (key, error) = control(Control::Error {
             message: "step 7: no state".into(),
         });
-        failed.merge(r.handle(&key, &error, CLOCK).ending.unwrap());
-        assert_eq!(failed.verdict(), Ended::Aborted("step 7: no state".into()));
+        noted(&mut failed, now, r.handle(&key, &error, CLOCK));
+        assert_eq!(
+            at_the_deadline(&failed).ended(None),
+            Ended::Aborted("step 7: no state".into())
+        );
     }
 }
