@@ -238,7 +238,7 @@ async fn raw_shared(steps: u64, style: Style) -> f64 {
 async fn raw_remote(steps: u64, sessions: usize, processes: u32, style: Style) -> f64 {
     let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
     let bus = BusOptions {
-        mode: Some("router".into()),
+        mode: Some(zenoh::config::WhatAmI::Router),
         listen: vec![endpoint.clone()],
         ..BusOptions::default()
     };
@@ -283,7 +283,7 @@ async fn raw_child(spec: &str) {
         _ => Style::Callback,
     };
     let bus = BusOptions {
-        mode: Some("client".into()),
+        mode: Some(zenoh::config::WhatAmI::Client),
         connect: vec![endpoint.to_string()],
         ..BusOptions::default()
     };

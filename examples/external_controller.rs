@@ -35,7 +35,7 @@ struct Args {
 async fn main() -> anyhow::Result<()> {
     let args = Args::parse();
     let bus = BusOptions {
-        mode: Some("client".into()),
+        mode: Some(zenoh::config::WhatAmI::Client),
         connect: vec![args.connect],
         connect_patience: Some(Duration::from_secs(30)),
         ..BusOptions::default()

@@ -89,6 +89,43 @@ pub struct LaunchOptions {
     pub outside: Vec<u32>,
 }
 
+impl LaunchOptions {
+    /// Whether these options can launch `spec`'s run: a worker process
+    /// hosts at most [`platoon_nodes::bus::MAX_VEHICLES_PER_PROCESS`]
+    /// vehicles (tasks any number on the launcher's session, processes one
+    /// each), and the vehicles outside are the run's, none of them external.
+    pub fn check(&self, spec: &RunSpec) -> Result<(), BadInput> {
+        let n = spec.roster.ring.vehicles;
+        if let Hosting::Workers(k) = self.hosting {
+            let each = n.div_ceil(k) as usize;
+            let most = platoon_nodes::bus::MAX_VEHICLES_PER_PROCESS;
+            if each > most {
+                return Err(BadInput(format!(
+                    "--hosting workers:{k} with {n} vehicles: {each} vehicles in one process: \
+                     at most {most}"
+                )));
+            }
+        }
+        if let Some(id) = self.outside.iter().find(|&&id| id >= n) {
+            return Err(BadInput(format!(
+                "--outside {id}: the run has vehicles 0-{}",
+                n - 1
+            )));
+        }
+        if let Some(id) = self
+            .outside
+            .iter()
+            .find(|id| spec.scenario.external.contains(id))
+        {
+            return Err(BadInput(format!(
+                "vehicle {id} is both --outside (a whole vehicle outside) and external (only \
+                 its commands from outside)"
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// A finished run.
 #[derive(Debug, Clone)]
 pub struct Outcome {
@@ -125,7 +162,7 @@ pub async fn launch(
     let endpoint = match options.hosting {
         Hosting::Tasks => None,
         Hosting::Workers(_) | Hosting::Processes => {
-            bus.mode = Some("router".into());
+            bus.mode = Some(zenoh::config::WhatAmI::Router);
             let local = format!(
                 "{}/127.0.0.1:{}",
                 local_protocol(&bus)?,
@@ -266,10 +303,7 @@ pub(crate) async fn lockstep(
             return Err(e);
         }
     };
-    let clock_options = ClockOptions {
-        expect_recorder: writer.is_some(),
-        ..clock_options.clone()
-    };
+    let records = writer.is_some();
     let recorder = writer.map(|writer| {
         // The clock's Error or Stop ends it; it needs no cancel of its own.
         let recorder = recorder::run(
@@ -285,7 +319,8 @@ pub(crate) async fn lockstep(
         &session,
         Some(&local),
         spec,
-        &clock_options,
+        clock_options,
+        records,
         progress,
         cancel,
     )
@@ -383,75 +418,72 @@ fn end_with_parent(command: &mut Command) {
 #[cfg(not(target_os = "linux"))]
 fn end_with_parent(_: &mut Command) {}
 
-/// Parses vehicle ids: ranges `A-B` (inclusive) and single ids, separated
-/// by commas (`0-2,5,7-9`), at most `most` in all (checked before the ids
-/// are listed); sorted, each once.
+/// Parses vehicle ids (`0-2,5,7-9`, [`platoon_model::ids::parse`]), at
+/// most `most`; sorted, each once.
 pub fn parse_vehicles(text: &str, most: usize) -> Result<Vec<u32>, BadInput> {
-    let parse = |s: &str| {
-        s.trim()
-            .parse::<u32>()
-            .map_err(|_| BadInput(format!("`{s}` is not a vehicle id")))
-    };
-    let mut ranges = Vec::new();
-    let mut count = 0u64;
-    for part in text.split(',') {
-        let (first, last) = match part.split_once('-') {
-            Some((a, b)) => (parse(a)?, parse(b)?),
-            None => (parse(part)?, parse(part)?),
-        };
-        if last < first {
-            return Err(BadInput(format!("empty vehicle range `{part}`")));
-        }
-        count += u64::from(last - first) + 1;
-        ranges.push(first..=last);
-    }
-    if count > most as u64 {
-        return Err(BadInput(format!(
-            "`{text}` is {count} vehicles: at most {most}"
-        )));
-    }
-    let mut ids: Vec<u32> = ranges.into_iter().flatten().collect();
-    ids.sort_unstable();
+    let mut ids = platoon_model::ids::parse(text, most)?;
     ids.dedup();
     Ok(ids)
 }
 
 /// Vehicle ids as [`parse_vehicles`] reads them: runs of consecutive ids as
 /// `A-B`, separated by commas.
-pub fn format_vehicles(ids: &[u32]) -> String {
-    let mut parts: Vec<String> = Vec::new();
-    let mut i = 0;
-    while i < ids.len() {
-        let mut j = i;
-        while j + 1 < ids.len() && ids[j + 1] == ids[j] + 1 {
-            j += 1;
-        }
-        parts.push(match i == j {
-            true => ids[i].to_string(),
-            false => format!("{}-{}", ids[i], ids[j]),
-        });
-        i = j + 1;
-    }
-    parts.join(",")
-}
+pub use platoon_model::ids::format as format_vehicles;
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
-    fn vehicle_lists_read_back_what_they_show() {
-        assert_eq!(parse_vehicles("3", 10).unwrap(), [3]);
-        assert_eq!(parse_vehicles("0-2,5,7-8", 10).unwrap(), [0, 1, 2, 5, 7, 8]);
+    fn a_launch_is_checked_against_its_run() {
+        let mut scenario = platoon_model::scenario::Scenario::default();
+        scenario.set("external", "3").unwrap();
+        let spec = RunSpec::new("r", scenario, String::new());
+        let options = |hosting, outside: &[u32]| LaunchOptions {
+            hosting,
+            record: None,
+            bus: BusOptions::default(),
+            worker_config: None,
+            clock: ClockOptions::default(),
+            executable: PathBuf::new(),
+            outside: outside.to_vec(),
+        };
+        let n = spec.roster.ring.vehicles;
+        let check = |hosting, outside: &[u32]| options(hosting, outside).check(&spec);
+        assert_eq!(check(Hosting::Workers(1), &[0, 1]), Ok(()));
+        assert_eq!(
+            check(Hosting::Tasks, &[n]).unwrap_err().0,
+            format!("--outside {n}: the run has vehicles 0-{}", n - 1)
+        );
+        assert!(check(Hosting::Tasks, &[3])
+            .unwrap_err()
+            .0
+            .starts_with("vehicle 3 is both"));
+        // A worker's share is bounded by its session's send queue.
+        let most = platoon_nodes::bus::MAX_VEHICLES_PER_PROCESS as u32;
+        let mut many = platoon_model::scenario::Scenario::default();
+        many.set("vehicles", &(most + 1).to_string()).unwrap();
+        many.set("ring_length", &(10.0 * (most + 1) as f64).to_string())
+            .unwrap();
+        let spec = RunSpec::new("r", many, String::new());
+        assert_eq!(options(Hosting::Workers(2), &[]).check(&spec), Ok(()));
+        assert_eq!(
+            options(Hosting::Workers(1), &[])
+                .check(&spec)
+                .unwrap_err()
+                .0,
+            format!(
+                "--hosting workers:1 with {} vehicles: {} vehicles in one process: at most {most}",
+                most + 1,
+                most + 1
+            )
+        );
+    }
+
+    #[test]
+    fn a_vehicle_listed_twice_is_started_once() {
         assert_eq!(parse_vehicles("5,1-2,2", 10).unwrap(), [1, 2, 5]);
-        assert_eq!(format_vehicles(&[0, 1, 2, 5, 7, 8]), "0-2,5,7-8");
-        assert_eq!(format_vehicles(&[4]), "4");
-        assert_eq!(format_vehicles(&[]), "");
-        let ids = [0, 1, 2, 4, 5, 9];
-        assert_eq!(parse_vehicles(&format_vehicles(&ids), 10).unwrap(), ids);
-        for bad in ["", "x", "3-1", "1,,2", "0-4294967295"] {
-            assert!(parse_vehicles(bad, 10).is_err(), "{bad}");
-        }
+        assert_eq!(format_vehicles(&[1, 2, 5]), "1-2,5");
         assert!(parse_vehicles("0-5,6-11", 10).is_err());
     }
 }

@@ -6,6 +6,7 @@ use std::sync::{Arc, PoisonError, RwLock, Weak};
 
 use anyhow::Context;
 use tokio::sync::mpsc::UnboundedSender;
+use zenoh::config::WhatAmI;
 use zenoh::matching::{MatchingListener, MatchingStatus};
 use zenoh::pubsub::Publisher;
 use zenoh::qos::CongestionControl;
@@ -40,15 +41,6 @@ pub const ONE_THREAD_RUNTIME: &str = "(app: (worker_threads: 1), rx: (handover: 
 /// states and `Ready`s, is published from a thread of its own.
 pub const MAX_VEHICLES_PER_PROCESS: usize = 16 * 65_535 / 128;
 
-/// Whether one process may host `count` vehicles ([`MAX_VEHICLES_PER_PROCESS`]).
-pub fn check_vehicles_per_process(count: usize) -> Result<(), String> {
-    let most = MAX_VEHICLES_PER_PROCESS;
-    if count > most {
-        return Err(format!("{count} vehicles in one process: at most {most}"));
-    }
-    Ok(())
-}
-
 /// Checks a `ZENOH_RUNTIME` the user set. Zenoh parses it when it first
 /// needs a runtime and panics on a bad value; parsed here first, a bad value
 /// is an error that says so. Without the variable this does nothing (and
@@ -76,8 +68,8 @@ pub fn check_zenoh_runtime() -> Result<(), String> {
 /// How a node joins the Zenoh network.
 #[derive(Debug, Clone, Default)]
 pub struct BusOptions {
-    /// `peer`, `client` or `router`; peer by default.
-    pub mode: Option<String>,
+    /// Peer, client or router; the configuration file's, or else peer.
+    pub mode: Option<WhatAmI>,
     /// How long a client keeps trying its `connect` endpoints before it
     /// gives up (Zenoh's default is one try), so that a node may start
     /// before the one it connects to.
@@ -106,16 +98,13 @@ impl BusOptions {
                 .with_context(|| format!("reading Zenoh configuration {}", path.display()))?,
             None => Config::default(),
         };
-        let mode = match &self.mode {
-            Some(mode) => mode.clone(),
-            None => configured_mode(&config),
-        };
+        let mode = self.mode.unwrap_or_else(|| configured_mode(&config));
         // Zenoh's defaults listen on every interface: only what a file
         // itself gives counts.
         let (mut listen, mut connect) = match &self.config_file {
             Some(path) => {
                 let given = given_endpoints(path)?;
-                (given.listen.of(&mode)?, given.connect.of(&mode)?)
+                (given.listen.of(mode)?, given.connect.of(mode)?)
             }
             None => (Vec::new(), Vec::new()),
         };
@@ -153,13 +142,13 @@ impl BusOptions {
     /// (for the session's mode) and the options'.
     pub fn listen_endpoints(&self) -> anyhow::Result<Vec<String>> {
         let config = self.config()?;
-        configured_endpoints(&config, "listen", &configured_mode(&config))
+        configured_endpoints(&config, "listen", configured_mode(&config))
     }
 
     /// The mode the options or the configuration file name, if either does.
-    pub fn named_mode(&self) -> anyhow::Result<Option<String>> {
-        match (&self.mode, &self.config_file) {
-            (Some(mode), _) => Ok(Some(mode.clone())),
+    pub fn named_mode(&self) -> anyhow::Result<Option<WhatAmI>> {
+        match (self.mode, &self.config_file) {
+            (Some(mode), _) => Ok(Some(mode)),
             (None, Some(_)) => Ok(named_mode(&self.config()?)),
             (None, None) => Ok(None),
         }
@@ -173,24 +162,22 @@ impl BusOptions {
             .any(|endpoint| endpoint.starts_with("tls/")))
     }
 
-    /// Zenoh on one thread ([`ONE_THREAD_RUNTIME`]) for a session that
-    /// speaks TLS, unless the user set `ZENOH_RUNTIME`. Zenoh's TLS link
-    /// reads and writes one TLS stream from two tasks at once
-    /// (eclipse-zenoh/zenoh#2557, open in 1.10.2): on several threads a busy
-    /// link failed within seconds ("TX task failed: handshake not complete")
-    /// and the run lost its nodes; on one thread the two tasks take turns.
-    /// Call before any thread starts: Zenoh reads the variable once.
-    pub fn one_thread_for_tls(&self) -> anyhow::Result<()> {
-        if self.uses_tls()? && std::env::var_os("ZENOH_RUNTIME").is_none() {
-            std::env::set_var("ZENOH_RUNTIME", ONE_THREAD_RUNTIME);
-        }
-        Ok(())
+    /// Whether the session needs Zenoh on one thread ([`ONE_THREAD_RUNTIME`]
+    /// in `ZENOH_RUNTIME`, which the program sets before any thread
+    /// starts: Zenoh reads the variable once): it speaks TLS, and the user
+    /// set no `ZENOH_RUNTIME`. Zenoh's TLS link reads and writes one TLS
+    /// stream from two tasks at once (eclipse-zenoh/zenoh#2557, open in
+    /// 1.10.2): on several threads a busy link failed within seconds ("TX
+    /// task failed: handshake not complete") and the run lost its nodes; on
+    /// one thread the two tasks take turns.
+    pub fn needs_one_thread(&self) -> anyhow::Result<bool> {
+        Ok(self.uses_tls()? && std::env::var_os("ZENOH_RUNTIME").is_none())
     }
 
     /// The endpoints the session will connect to: the file's and the options'.
     pub fn connect_endpoints(&self) -> anyhow::Result<Vec<String>> {
         let config = self.config()?;
-        configured_endpoints(&config, "connect", &configured_mode(&config))
+        configured_endpoints(&config, "connect", configured_mode(&config))
     }
 
     /// Opens a session.
@@ -204,19 +191,22 @@ impl BusOptions {
 }
 
 /// The mode a configuration names (peer when it names none).
-fn configured_mode(config: &Config) -> String {
-    named_mode(config).unwrap_or_else(|| "peer".into())
+fn configured_mode(config: &Config) -> WhatAmI {
+    named_mode(config).unwrap_or(WhatAmI::Peer)
 }
 
 /// The mode a configuration names, if it names one.
-fn named_mode(config: &Config) -> Option<String> {
+fn named_mode(config: &Config) -> Option<WhatAmI> {
     let json = config.get_json("mode").ok()?;
-    serde_json::from_str::<Option<String>>(&json).ok().flatten()
+    let mode = serde_json::from_str::<Option<String>>(&json)
+        .ok()
+        .flatten()?;
+    mode.parse().ok()
 }
 
 /// A session's `listen` or `connect` endpoints for `mode` (after
 /// [`BusOptions::config`] set them).
-fn configured_endpoints(config: &Config, what: &str, mode: &str) -> anyhow::Result<Vec<String>> {
+fn configured_endpoints(config: &Config, what: &str, mode: WhatAmI) -> anyhow::Result<Vec<String>> {
     let json = config
         .get_json(&format!("{what}/endpoints"))
         .map_err(zerr)?;
@@ -237,9 +227,11 @@ struct Given {
 struct Endpoints(serde_json::Value);
 
 impl Endpoints {
-    fn of(&self, mode: &str) -> anyhow::Result<Vec<String>> {
+    fn of(&self, mode: WhatAmI) -> anyhow::Result<Vec<String>> {
         let endpoints = match &self.0 {
-            serde_json::Value::Object(modes) => modes.get(mode).cloned().unwrap_or_default(),
+            serde_json::Value::Object(modes) => {
+                modes.get(mode.to_str()).cloned().unwrap_or_default()
+            }
             list => list.clone(),
         };
         let endpoints: Option<Vec<String>> = serde_json::from_value(endpoints)
@@ -551,7 +543,7 @@ mod tests {
         runtime.block_on(async {
             let endpoint = format!("tcp/127.0.0.1:{}", free_loopback_port().unwrap());
             let launcher = BusOptions {
-                mode: Some("router".into()),
+                mode: Some(WhatAmI::Router),
                 listen: vec![endpoint.clone()],
                 ..BusOptions::default()
             };
@@ -561,7 +553,7 @@ mod tests {
             // The session's own subscribers hear the states directly, so
             // they do not count; nor does another run's or topic's reader.
             let tool = BusOptions {
-                mode: Some("client".into()),
+                mode: Some(WhatAmI::Client),
                 connect: vec![endpoint],
                 ..BusOptions::default()
             };
@@ -605,23 +597,32 @@ mod tests {
         // interface (tcp/[::]:0 for a peer, tcp/[::]:7447 for a router).
         let (_dir, path) =
             file("{ transport: { auth: { usrpwd: { user: \"u\", password: \"p\" } } } }");
-        let bus = |mode: &str, listen: &[&str]| BusOptions {
-            mode: Some(mode.into()),
+        let bus = |mode: WhatAmI, listen: &[&str]| BusOptions {
+            mode: Some(mode),
             listen: listen.iter().map(|e| e.to_string()).collect(),
             config_file: Some(path.clone()),
             ..BusOptions::default()
         };
-        assert!(bus("peer", &[]).listen_endpoints().unwrap().is_empty());
-        assert!(bus("router", &[]).listen_endpoints().unwrap().is_empty());
+        assert!(bus(WhatAmI::Peer, &[])
+            .listen_endpoints()
+            .unwrap()
+            .is_empty());
+        assert!(bus(WhatAmI::Router, &[])
+            .listen_endpoints()
+            .unwrap()
+            .is_empty());
         let local = "tcp/127.0.0.1:9";
-        assert_eq!(bus("router", &[local]).listen_endpoints().unwrap(), [local]);
+        assert_eq!(
+            bus(WhatAmI::Router, &[local]).listen_endpoints().unwrap(),
+            [local]
+        );
         // A list for every mode, or one per mode; the options' come after.
         let (_dir, path) = file(
             "{ listen: { endpoints: { router: [\"tls/0.0.0.0:7447\"], peer: [] } }, \
                connect: { endpoints: [\"tcp/10.0.0.1:7447\"] } }",
         );
         let router = BusOptions {
-            mode: Some("router".into()),
+            mode: Some(WhatAmI::Router),
             listen: vec![local.into()],
             config_file: Some(path.clone()),
             ..BusOptions::default()
@@ -633,7 +634,7 @@ mod tests {
         assert_eq!(router.connect_endpoints().unwrap(), ["tcp/10.0.0.1:7447"]);
         assert!(router.uses_tls().unwrap());
         let peer = BusOptions {
-            mode: Some("peer".into()),
+            mode: Some(WhatAmI::Peer),
             ..router
         };
         assert_eq!(peer.listen_endpoints().unwrap(), [local]);

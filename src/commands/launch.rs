@@ -3,18 +3,16 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
 
 use platoon_launch::{Hosting, LaunchOptions};
-use platoon_messages::topics;
 use platoon_model::run::RunSpec;
-use platoon_nodes::bus::check_vehicles_per_process;
 use platoon_nodes::clock::{self, ClockOptions};
 use platoon_nodes::Ended;
 use platoon_view::feed::Feed;
 use platoon_view::picture::Origin;
 
 use super::bus::BusArgs;
+use super::{page, shared};
 use crate::output;
 use platoon_nodes::bus::BusOptions;
 
@@ -69,47 +67,12 @@ pub struct Args {
     /// port on 127.0.0.1] and prints its URL. The page stays up after the
     /// run until Ctrl-C. It never sets the run's pace.
     #[arg(long, value_name = "ADDR", num_args = 0..=1,
-          default_missing_value = super::view::DEFAULT_ADDRESS)]
+          default_missing_value = page::DEFAULT_ADDRESS)]
     view: Option<std::net::SocketAddr>,
     /// With --view: start the run only once a page is open and has drawn
     /// (Ctrl-C gives up).
     #[arg(long, requires = "view")]
     view_wait: bool,
-}
-
-/// A run id from the scenario name and the clock, safe in a key expression
-/// and as a file name: other characters than letters, digits, `-` and `_`
-/// become `_`, and the name part is at most 64 characters.
-pub fn default_run_id(name: &str) -> String {
-    let millis = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_millis())
-        .unwrap_or(0);
-    let name: String = name
-        .chars()
-        .take(64)
-        .map(|c| {
-            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                c
-            } else {
-                '_'
-            }
-        })
-        .collect();
-    format!("{name}-{millis}")
-}
-
-/// The run id `--run` gives, checked, or else [`default_run_id`].
-pub fn run_id(given: Option<&str>, name: &str) -> anyhow::Result<String> {
-    match given {
-        None => Ok(default_run_id(name)),
-        Some(run) if topics::is_valid_run_id(run) => Ok(run.to_string()),
-        Some(run) => Err(crate::bad_input(format!(
-            "--run `{run}` is invalid: expected at most {} letters, digits, '-', '_' or '.', \
-             not starting with '.'",
-            topics::MAX_RUN_ID_LEN
-        ))),
-    }
 }
 
 /// The configuration the launcher's child processes get: `--worker-config`
@@ -128,7 +91,7 @@ fn worker_config(args: &Args, bus: &BusOptions) -> anyhow::Result<Option<PathBuf
     }
     // As the launcher of worker processes opens it: a router.
     let listening = BusOptions {
-        mode: Some("router".into()),
+        mode: Some(zenoh::config::WhatAmI::Router),
         listen: Vec::new(),
         ..bus.clone()
     }
@@ -147,55 +110,25 @@ fn worker_config(args: &Args, bus: &BusOptions) -> anyhow::Result<Option<PathBuf
     Ok(Some(path.clone()))
 }
 
-/// Where a run's recording goes unless `--record` says: a folder for
-/// outputs, apart from the sources, named by the run id alone.
-pub fn default_recording(run: &str) -> PathBuf {
-    PathBuf::from("results/recordings").join(format!("{run}.mcap"))
-}
-
-pub fn timeout(key: &str, seconds: f64) -> anyhow::Result<Duration> {
-    Duration::try_from_secs_f64(seconds)
-        .ok()
-        .filter(|d| !d.is_zero())
-        .ok_or_else(|| {
-            crate::bad_input(format!(
-                "--{key} {seconds} is invalid: expected seconds > 0"
-            ))
-        })
-}
-
 pub fn main(args: Args) -> anyhow::Result<()> {
     let mut sets = args.sets.clone();
     sets.extend(args.external.iter().map(|ids| format!("external={ids}")));
-    let (scenario, launch_file) = super::load_scenario(&args.file, &sets)?;
-    let run = run_id(args.run.as_deref(), &scenario.name)?;
+    let (scenario, launch_file) = shared::load_scenario(&args.file, &sets)?;
+    let run = shared::run_id(args.run.as_deref(), &scenario.name)?;
     let record = (!args.no_record).then(|| {
         args.record
             .clone()
-            .unwrap_or_else(|| default_recording(&run))
+            .unwrap_or_else(|| shared::default_recording(&run))
     });
     let startup_timeout = match args.startup_timeout {
-        Some(seconds) => timeout("startup-timeout", seconds)?,
+        Some(seconds) => shared::timeout("startup-timeout", seconds)?,
         None => clock::startup_timeout(scenario.vehicle_count()),
     };
-    let n = scenario.vehicle_count();
     let outside = match &args.outside {
         None => Vec::new(),
-        Some(text) => platoon_launch::parse_vehicles(text, n as usize)
+        Some(text) => platoon_launch::parse_vehicles(text, scenario.vehicle_count() as usize)
             .map_err(|e| crate::bad_input(format!("--outside {text}: {e}")))?,
     };
-    if let Some(id) = outside.iter().find(|&&id| id >= n) {
-        return Err(crate::bad_input(format!(
-            "--outside {id}: the run has vehicles 0-{}",
-            n - 1
-        )));
-    }
-    if let Some(id) = outside.iter().find(|id| scenario.external.contains(id)) {
-        return Err(crate::bad_input(format!(
-            "vehicle {id} is both --outside (a whole vehicle outside) and external (only its \
-             commands from outside)"
-        )));
-    }
     let bus = args.bus.options(None)?;
     let worker_config = worker_config(&args, &bus)?;
     let options = LaunchOptions {
@@ -204,26 +137,20 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         bus,
         worker_config,
         clock: ClockOptions {
-            expect_recorder: false,
             startup_timeout,
-            step_timeout: timeout("step-timeout", args.step_timeout)?,
+            step_timeout: shared::timeout("step-timeout", args.step_timeout)?,
             observers: args.observers,
         },
         executable: std::env::current_exe()?,
         outside,
     };
     let spec = Arc::new(RunSpec::new(run, scenario, launch_file));
-    if let Hosting::Workers(k) = options.hosting {
-        let n = spec.roster.ring.vehicles;
-        check_vehicles_per_process(n.div_ceil(k) as usize).map_err(|e| {
-            crate::bad_input(format!("--hosting workers:{k} with {n} vehicles: {e}"))
-        })?;
-    }
+    options.check(&spec)?;
     // The children's link is TLS when the launcher listens on TLS.
-    options.bus.one_thread_for_tls()?;
+    super::bus::one_zenoh_thread_if(options.bus.needs_one_thread()?);
     let view = args
         .view
-        .map(|address| super::view::bind("--view", address))
+        .map(|address| page::bind("--view", address))
         .transpose()?;
     crate::signals::install()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
@@ -238,7 +165,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     let (mut sampler, page) = match view {
         Some(bound) => {
             let (feed, sampler) = Feed::new(&spec, Origin::Live);
-            let server = super::view::serve(bound, platoon_view::Source::Feed(feed.clone()))?;
+            let server = page::serve(bound, platoon_view::Source::Feed(feed.clone()))?;
             (Some(sampler), Some((feed, server)))
         }
         None => (None, None),
@@ -266,24 +193,18 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     progress.finish();
     let result = report(&args, outcome);
     if let Some((feed, server)) = page {
-        super::view::end_feed(
-            &feed,
-            &match &result {
-                Ok(()) => Ended::Stopped,
-                Err(e) => Ended::Aborted(format!("{e:#}")),
-            },
-        );
-        // A signal asked for the end: no lingering then. One that came
-        // after a complete run ends only the page, as in `linger`.
-        if crate::signals::caught().is_some() && result.is_ok() {
-            crate::signals::forget();
-        } else if crate::signals::caught().is_none() {
-            let what = match &result {
-                Ok(()) => "the run is over; the page shows its end".to_string(),
-                Err(e) => format!("the run failed ({e:#}); the page shows how far it got"),
-            };
-            runtime.block_on(super::view::linger(server, &what))?;
-        }
+        let (ended, what) = match &result {
+            Ok(()) => (
+                Ended::Stopped,
+                "the run is over; the page shows its end".into(),
+            ),
+            Err(e) => (
+                Ended::Aborted(format!("{e:#}")),
+                format!("the run failed ({e:#}); the page shows how far it got"),
+            ),
+        };
+        page::end_feed(&feed, &ended);
+        runtime.block_on(page::after_run(server, &ended, &what))?;
     }
     result
 }

@@ -3,15 +3,16 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
 
 use platoon_model::run::RunSpec;
 use platoon_nodes::clock::ClockOptions;
-use platoon_nodes::{clock, host, recorder, spec, worker, Ended};
+use platoon_nodes::{clock, host, recorder, worker, Ended};
 
 use super::bus::BusArgs;
+use super::shared;
 use crate::output;
 use platoon_nodes::bus::BusOptions;
+use zenoh::config::WhatAmI;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -28,8 +29,8 @@ struct Common {
     /// and the other nodes are clients of what they `--connect` to (the
     /// clock's, the launcher's or a router's endpoint), or peers when they
     /// only `--listen`: peers do not pass on what other peers publish.
-    #[arg(long, value_parser = ["peer", "client", "router"])]
-    mode: Option<String>,
+    #[arg(long, value_parser = super::bus::modes(&["peer", "client", "router"]))]
+    mode: Option<WhatAmI>,
     /// Seconds to wait for the clock to serve the run; for vehicles and
     /// workers also the longest silence of the clock once the run has begun
     /// (keep it above the clock's --step-timeout).
@@ -86,22 +87,17 @@ enum Node {
 
 pub fn main(args: Args) -> anyhow::Result<()> {
     let hosts_vehicles = matches!(args.node, Node::Vehicle { .. } | Node::Worker { .. });
-    if hosts_vehicles && std::env::var_os("ZENOH_RUNTIME").is_none() {
-        // Before any thread starts: Zenoh reads it when it first needs a
-        // runtime. A `ZENOH_RUNTIME` the user set wins.
-        std::env::set_var("ZENOH_RUNTIME", platoon_nodes::bus::ONE_THREAD_RUNTIME);
-    }
     let common = match &args.node {
         Node::Clock { common, .. }
         | Node::Vehicle { common, .. }
         | Node::Worker { common, .. }
         | Node::Recorder { common, .. } => common,
     };
-    super::launch::run_id(Some(&common.run), "")?;
-    common
-        .bus
-        .options(common.mode.clone())?
-        .one_thread_for_tls()?;
+    shared::run_id(Some(&common.run), "")?;
+    let bus = common.bus.options(common.mode)?;
+    // Vehicles publish from Zenoh's callbacks, on one thread
+    // (platoon_nodes::bus::MAX_VEHICLES_PER_PROCESS).
+    super::bus::one_zenoh_thread_if(hosts_vehicles || bus.needs_one_thread()?);
     crate::signals::install()?;
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
@@ -117,58 +113,18 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                 json,
                 common,
             } => {
-                let (scenario, launch_file) = super::load_scenario(&file, &sets)?;
-                let spec = RunSpec::new(common.run.clone(), scenario, launch_file);
-                let bus = common.bus.options(common.mode.clone())?;
-                if bus.listen_endpoints()?.is_empty() && bus.connect_endpoints()?.is_empty() {
-                    // Multicast scouting is off: nothing could reach it.
-                    return Err(crate::bad_input(
-                        "a clock started by hand needs --listen ENDPOINT (where the other nodes \
-                         --connect), or --connect ENDPOINT (a Zenoh router's)",
-                    ));
-                }
-                let mode = bus.named_mode()?.unwrap_or_else(|| "peer".into());
-                let session = BusOptions {
-                    mode: Some(mode),
-                    ..bus
-                }
-                .open()
-                .await?;
-                clock::refuse_a_second_clock(&session, &spec.run).await?;
-                let options = ClockOptions {
-                    expect_recorder: recorder,
-                    startup_timeout: super::launch::timeout("patience", common.patience)?,
-                    step_timeout: super::launch::timeout("step-timeout", step_timeout)?,
+                let clock = ClockOptions {
+                    startup_timeout: shared::timeout("patience", common.patience)?,
+                    step_timeout: shared::timeout("step-timeout", step_timeout)?,
                     observers,
                 };
-                let progress = output::Progress::new(
-                    spec.scenario.steps(),
-                    spec.scenario.dt,
-                    spec.roster.ring.vehicles,
-                );
-                let stopped = crate::signals::stopped();
-                let report = clock::run(
-                    &session,
-                    None,
-                    &spec,
-                    &options,
-                    |done| progress.set(done.step),
-                    stopped,
-                )
-                .await;
-                progress.finish();
-                let report = report?;
-                output::rate(
-                    report.summary.steps,
-                    report.summary.duration,
-                    report.summary.vehicles,
-                    report.elapsed,
-                );
-                output::summary(&report.summary, json)
+                let (scenario, launch_file) = shared::load_scenario(&file, &sets)?;
+                let spec = RunSpec::new(common.run.clone(), scenario, launch_file);
+                run_clock(spec, bus, &clock, recorder, json).await
             }
             Node::Vehicle { id, common } => {
                 let (session, spec) = join_as(&common, true).await?;
-                let silence = Some(super::launch::timeout("patience", common.patience)?);
+                let silence = Some(shared::timeout("patience", common.patience)?);
                 let vehicle = host::run(session.clone(), spec, vec![id], silence, None);
                 let ended = until_stopped(&session, vehicle);
                 finish(ended.await?)
@@ -181,7 +137,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
                     ))
                 })?;
                 let (session, spec) = join_as(&common, true).await?;
-                let silence = Some(super::launch::timeout("patience", common.patience)?);
+                let silence = Some(shared::timeout("patience", common.patience)?);
                 let worker = worker::run(session.clone(), spec, ids, silence);
                 let ended = until_stopped(&session, worker);
                 finish(ended.await?)
@@ -202,47 +158,56 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     })
 }
 
-/// Joins run `run` as a node started by hand: opens the session (a client
-/// of what it connects to; a peer that others reach when it only listens)
-/// and fetches the run's spec from its clock.
-pub(crate) async fn join(
-    run: &str,
-    mode: Option<String>,
-    patience: f64,
-    bus: &BusArgs,
-    hosts_vehicles: bool,
-) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
-    super::launch::run_id(Some(run), "")?;
-    let bus = bus.options(mode)?;
-    let connect = bus.connect_endpoints()?;
-    let mode = match bus.named_mode()? {
-        Some(mode) => mode,
-        None if connect.is_empty() && !bus.listen_endpoints()?.is_empty() => "peer".into(),
-        None => "client".into(),
-    };
-    if mode == "client" && connect.is_empty() {
+/// The clock of `spec`'s run on a session of `bus` (a peer unless the
+/// options or the configuration name a mode), waiting for a `recorder` if
+/// asked: it serves the run and steps it, then prints the summary.
+async fn run_clock(
+    spec: RunSpec,
+    bus: BusOptions,
+    options: &ClockOptions,
+    recorder: bool,
+    json: bool,
+) -> anyhow::Result<()> {
+    if bus.listen_endpoints()?.is_empty() && bus.connect_endpoints()?.is_empty() {
+        // Multicast scouting is off: nothing could reach it.
         return Err(crate::bad_input(
-            "a node started by hand needs --connect ENDPOINT (the endpoint the clock or the \
-             launcher listens on with --listen, or a Zenoh router's), or --listen ENDPOINT \
-             for others to connect to",
+            "a clock started by hand needs --listen ENDPOINT (where the other nodes \
+             --connect), or --connect ENDPOINT (a Zenoh router's)",
         ));
     }
-    let patience = super::launch::timeout("patience", patience)?;
+    let mode = bus.named_mode()?.unwrap_or(WhatAmI::Peer);
     let session = BusOptions {
-        mode: Some(mode.clone()),
-        hosts_vehicles,
-        connect_patience: (mode == "client").then_some(patience),
+        mode: Some(mode),
         ..bus
     }
     .open()
     .await?;
-    let spec = spec::fetch(
+    clock::refuse_a_second_clock(&session, &spec.run).await?;
+    let progress = output::Progress::new(
+        spec.scenario.steps(),
+        spec.scenario.dt,
+        spec.roster.ring.vehicles,
+    );
+    let stopped = crate::signals::stopped();
+    let report = clock::run(
         &session,
-        run,
-        Duration::max(patience, Duration::from_millis(1)),
+        None,
+        &spec,
+        options,
+        recorder,
+        |done| progress.set(done.step),
+        stopped,
     )
-    .await?;
-    Ok((session, Arc::new(spec)))
+    .await;
+    progress.finish();
+    let report = report?;
+    output::rate(
+        report.summary.steps,
+        report.summary.duration,
+        report.summary.vehicles,
+        report.elapsed,
+    );
+    output::summary(&report.summary, json)
 }
 
 /// [`join`] with a node's common arguments.
@@ -250,9 +215,9 @@ async fn join_as(
     common: &Common,
     hosts_vehicles: bool,
 ) -> anyhow::Result<(zenoh::Session, Arc<RunSpec>)> {
-    join(
+    super::bus::join(
         &common.run,
-        common.mode.clone(),
+        common.mode,
         common.patience,
         &common.bus,
         hosts_vehicles,

@@ -71,13 +71,23 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             args.rate
         )));
     }
+    for (flag, seconds) in [("--start", args.start), ("--wait", args.wait)] {
+        if Duration::try_from_secs_f64(seconds).is_err() {
+            return Err(crate::bad_input(format!(
+                "{flag} {seconds} is invalid: expected seconds >= 0"
+            )));
+        }
+    }
+    if let Some(pattern) = &args.topics {
+        super::bus::check_key_expr("--topics", pattern)?;
+    }
     // Fail on a bad file before any network set-up.
     let recorded = platoon_recordings::RecordingReader::open(&args.recording)
         .map_err(recording_error)?
         .spec()
         .clone();
     let bus = args.bus.options(None)?;
-    bus.one_thread_for_tls()?;
+    super::bus::one_zenoh_thread_if(bus.needs_one_thread()?);
     let runtime = tokio::runtime::Builder::new_multi_thread()
         .enable_all()
         .build()?;
@@ -134,7 +144,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         topics: args.topics.clone(),
         looped: args.looped,
         run: args.run.clone(),
-        wait: Duration::try_from_secs_f64(args.wait.max(0.0)).unwrap_or_default(),
+        wait: Duration::try_from_secs_f64(args.wait)?,
         bus,
     };
     let report = runtime.block_on(replay::replay(&args.recording, &options, cancel))?;

@@ -29,9 +29,9 @@ pub struct Args {
 }
 
 pub fn main(args: Args) -> anyhow::Result<()> {
-    let (scenario, launch_file) = super::load_scenario(&args.file, &args.sets)?;
+    let (scenario, launch_file) = super::shared::load_scenario(&args.file, &args.sets)?;
     scenario.check_inline()?;
-    let run = super::launch::run_id(args.run.as_deref(), &scenario.name)?;
+    let run = super::shared::run_id(args.run.as_deref(), &scenario.name)?;
     let spec = RunSpec::new(run, scenario, launch_file);
     let started = Instant::now();
     let summary = match &args.record {

@@ -1,5 +1,5 @@
 //! `platoon view`: the page of a recording, or of a run elsewhere watched
-//! on the bus; and the view's pieces that `launch --view` shares.
+//! on the bus.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -8,12 +8,14 @@ use std::sync::Arc;
 use platoon_messages::topics;
 use platoon_nodes::observer;
 use platoon_nodes::Ended;
-use platoon_view::feed::{End, Feed};
+use platoon_view::feed::Feed;
 use platoon_view::picture::Origin;
 use platoon_view::recording::Recording;
-use platoon_view::{Bound, Server, Source};
+use platoon_view::{Bound, Source};
+use zenoh::config::WhatAmI;
 
 use super::bus::BusArgs;
+use super::page;
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -36,8 +38,8 @@ pub struct Args {
     #[arg(long, requires = "run")]
     wait: bool,
     /// Zenoh mode with --run [default: client].
-    #[arg(long, value_parser = ["peer", "client"], requires = "run")]
-    mode: Option<String>,
+    #[arg(long, value_parser = super::bus::modes(&["peer", "client"]), requires = "run")]
+    mode: Option<WhatAmI>,
     /// Seconds to wait for the run's clock to serve the run.
     #[arg(long, default_value_t = 60.0)]
     patience: f64,
@@ -45,26 +47,8 @@ pub struct Args {
     bus: BusArgs,
 }
 
-/// The default address of the view: a free port on the loopback interface.
-pub const DEFAULT_ADDRESS: &str = "127.0.0.1:0";
-
-/// Takes the view's address before anything else starts (exit 2 when
-/// taken).
-pub fn bind(flag: &str, address: SocketAddr) -> anyhow::Result<Bound> {
-    platoon_view::bind(address).map_err(|e| crate::bad_input(format!("{flag} {address}: {e}")))
-}
-
-/// Serves the page on its own thread and says where it is, once it can be
-/// opened.
-pub fn serve(bound: Bound, source: Source) -> anyhow::Result<Server> {
-    let url = bound.url.clone();
-    let server = Server::spawn(bound, source)?;
-    eprintln!("view: {url}");
-    Ok(server)
-}
-
 fn address(text: Option<&String>) -> anyhow::Result<SocketAddr> {
-    let text = text.map_or(DEFAULT_ADDRESS, String::as_str);
+    let text = text.map_or(page::DEFAULT_ADDRESS, String::as_str);
     text.parse().map_err(|_| {
         crate::bad_input(format!(
             "view address `{text}` is invalid: expected IP:PORT, e.g. 127.0.0.1:8080"
@@ -97,7 +81,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             args.name
         )));
     }
-    let bound = bind("view", address)?;
+    let bound = page::bind("view", address)?;
     let recording = recording
         .map(|path| Recording::open(&path).map(Arc::new))
         .transpose()?;
@@ -116,8 +100,8 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     runtime.block_on(async {
         match recording {
             Some(recording) => {
-                let server = serve(bound, Source::Recording(recording))?;
-                linger(server, "the page plays the recording").await
+                let server = page::serve(bound, Source::Recording(recording))?;
+                page::linger(server, "the page plays the recording").await
             }
             None => watch(&args, bound).await,
         }
@@ -127,10 +111,9 @@ pub fn main(args: Args) -> anyhow::Result<()> {
 /// Watches a run on the bus, then keeps its page up.
 async fn watch(args: &Args, bound: Bound) -> anyhow::Result<()> {
     let run = args.run.as_deref().expect("--run in bus mode");
-    let (session, spec) =
-        super::node::join(run, args.mode.clone(), args.patience, &args.bus, false).await?;
+    let (session, spec) = super::bus::join(run, args.mode, args.patience, &args.bus, false).await?;
     let (feed, mut sampler) = Feed::new(&spec, Origin::Bus);
-    let server = serve(bound, Source::Feed(feed.clone()))?;
+    let server = page::serve(bound, Source::Feed(feed.clone()))?;
     if args.wait {
         eprintln!("view: waiting for a page to open and draw");
         tokio::select! {
@@ -150,8 +133,8 @@ async fn watch(args: &Args, bound: Bound) -> anyhow::Result<()> {
     };
     let _ = session.close().await;
     let ended = watched?;
-    end_feed(&feed, &ended);
-    let result = match ended {
+    page::end_feed(&feed, &ended);
+    let result = match &ended {
         Ended::Stopped => {
             eprintln!("view: run {run} is complete");
             Ok(())
@@ -161,34 +144,7 @@ async fn watch(args: &Args, bound: Bound) -> anyhow::Result<()> {
             Err(anyhow::anyhow!("run {run} ended early: {why}"))
         }
     };
-    match crate::signals::caught() {
-        None => linger(server, "the page shows the run's end").await?,
-        // A signal between the run's end and the lingering page ends only
-        // the page (a run it had stopped would have ended early).
-        Some(_) if result.is_ok() => crate::signals::forget(),
-        Some(_) => {}
-    }
+    page::after_run(server, &ended, "the page shows the run's end").await?;
     // As the launcher's: the exit code is the run's.
     result
-}
-
-/// Tells the pages how the run ended.
-pub fn end_feed(feed: &Feed, ended: &Ended) {
-    feed.end(match ended {
-        Ended::Stopped => End::Stopped,
-        Ended::Aborted(why) => End::Failed(why.clone()),
-    });
-}
-
-/// Keeps the page up until a signal, which then only ends the view (the
-/// command exits as it would have), or until the server fails.
-pub async fn linger(server: Server, what: &str) -> anyhow::Result<()> {
-    eprintln!("view: {what}; Ctrl-C to quit");
-    tokio::select! {
-        e = server.failed() => Err(anyhow::anyhow!("the view's server failed: {e}")),
-        _ = crate::signals::stopped() => {
-            crate::signals::forget();
-            Ok(())
-        }
-    }
 }
