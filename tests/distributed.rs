@@ -162,9 +162,10 @@ fn tuned_laws_and_cav_classes_with_noise_are_bit_identical() {
 
 #[test]
 fn two_runs_on_one_network_do_not_mix() {
-    // Run A listens on a loopback port; run B joins A's network through it
-    // and runs its whole course while A is still stepping (checked: A has
-    // not ended when B has), so their messages meet on one network.
+    // Run A listens on a loopback port; run B joins A's network through it.
+    // Each waits for an observer, which this test is: B is released first,
+    // A once B steps, so both runs' nodes are on one network throughout B's
+    // lockstep and their messages meet, whatever the machine's speed.
     let endpoint = free_endpoint();
     let a_sets = [
         "duration=3600",
@@ -174,23 +175,29 @@ fn two_runs_on_one_network_do_not_mix() {
     ];
     let b_sets = ["duration=30", "warmup=10", "vehicles=12", "strategy=BS-BS"];
     let spawn = |sets: &[&str], extra: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_platoon"))
-            .args(with_sets("launch", sets, extra))
-            .arg("--no-record")
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap()
+        let mut args = with_sets("launch", sets, extra);
+        args.extend(["--no-record", "--observers", "1"]);
+        common::Watched::spawn(&args)
     };
-    let mut a = spawn(&a_sets, &["--run", "run-a", "--listen", &endpoint]);
-    std::thread::sleep(Duration::from_millis(300));
-    let b = spawn(&b_sets, &["--run", "run-b", "--connect", &endpoint]).wait_with_output();
-    assert!(
-        a.try_wait().unwrap().is_none(),
-        "run A ended before run B did"
-    );
-    let (a, b) = (a.wait_with_output().unwrap(), b.unwrap());
+    let a = spawn(&a_sets, &["--run", "run-a", "--listen", &endpoint]);
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let session = runtime.block_on(async {
+        let session = common::client(&endpoint).await;
+        common::clock_of(&session, "run-a").await;
+        session
+    });
+    let b = spawn(&b_sets, &["--run", "run-b", "--connect", &endpoint]);
+    let observe = |run: &str| {
+        runtime.block_on(async {
+            common::clock_of(&session, run).await;
+            let key = platoon_messages::topics::alive(run, "observer/test");
+            session.liveliness().declare_token(key).await.unwrap()
+        })
+    };
+    let _b_observed = observe("run-b");
+    b.wait_for(common::LOCKSTEP_STARTS, Duration::from_secs(60));
+    let _a_observed = observe("run-a");
+    let (a, b) = (a.wait(), b.wait());
     assert_eq!(json(&a), json(&platoon(&with_sets("run", &a_sets, &[]))));
     assert_eq!(json(&b), json(&platoon(&with_sets("run", &b_sets, &[]))));
 }
@@ -252,7 +259,6 @@ fn a_killed_vehicle_stops_the_run_and_leaves_a_readable_recording() {
         }
         std::thread::sleep(Duration::from_millis(100));
     };
-    std::thread::sleep(Duration::from_millis(500));
     assert!(Command::new("kill")
         .args(["-9", &pid.to_string()])
         .status()

@@ -10,13 +10,12 @@ use std::path::Path;
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use common::{free_endpoint, json, platoon, state_payloads, stderr, with_sets};
+use common::{client, free_endpoint, json, platoon, state_payloads, stderr, with_sets};
 use platoon_messages::Observation;
 use platoon_model::composition::Role;
 use platoon_model::laws::{CarFollowing, Law, Situation};
 use platoon_model::roster::Roster;
 use platoon_model::scenario::Scenario;
-use platoon_nodes::bus::BusOptions;
 use platoon_nodes::{controller, spec, Ended};
 
 fn path_str(path: &Path) -> &str {
@@ -36,17 +35,6 @@ fn spawn_launch(sets: &[&str], extra: &[&str], endpoint: &str, run: &str, record
         path_str(record),
     ]);
     common::spawn_platoon(&args)
-}
-
-/// A client session of the launcher's router on `endpoint`.
-async fn client(endpoint: &str) -> zenoh::Session {
-    let bus = BusOptions {
-        mode: Some("client".into()),
-        connect: vec![endpoint.to_string()],
-        connect_patience: Some(Duration::from_secs(30)),
-        ..BusOptions::default()
-    };
-    bus.open().await.unwrap()
 }
 
 /// A hand-written controller of vehicle 3 on `session`: it answers the
@@ -168,8 +156,12 @@ fn a_controller_with_the_built_in_law_gives_the_built_in_run_byte_for_byte() {
         let text = String::from_utf8_lossy(&info.stdout);
         assert!(
             text.contains(&format!(
-                "external     {}",
-                ids.map(|i| i.to_string()).join(", ")
+                "external     {}  (commands",
+                platoon_model::ids::format(&{
+                    let mut sorted = ids;
+                    sorted.sort_unstable();
+                    sorted
+                })
             )),
             "{text}"
         );
@@ -289,13 +281,17 @@ fn a_killed_controller_ends_the_run_naming_it() {
     // An hour: far longer than the second the controller lives.
     let sets = ["duration=3600", "warmup=5"];
     let started = Instant::now();
-    let launch = spawn_launch(
-        &sets,
-        &["--external", "3"],
+    let mut args = with_sets("launch", &sets, &["--external", "3"]);
+    let record = path_str(&recording);
+    args.extend([
+        "--listen",
         &endpoint,
+        "--run",
         "ext-killed",
-        &recording,
-    );
+        "--record",
+        record,
+    ]);
+    let launch = common::Watched::spawn(&args);
     let example = Path::new(env!("CARGO_BIN_EXE_platoon"))
         .parent()
         .unwrap()
@@ -312,10 +308,11 @@ fn a_killed_controller_ends_the_run_naming_it() {
         .stdout(Stdio::null())
         .spawn()
         .unwrap_or_else(|e| panic!("{}: {e}", example.display()));
-    std::thread::sleep(Duration::from_millis(1500));
+    // The lockstep starts once the controller is there.
+    launch.wait_for(common::LOCKSTEP_STARTS, Duration::from_secs(30));
     controller.kill().unwrap();
     controller.wait().unwrap();
-    let output = wait(launch);
+    let output = launch.wait();
     assert!(started.elapsed() < Duration::from_secs(30));
     assert_eq!(output.status.code(), Some(1), "{}", stderr(&output));
     let text = stderr(&output);
@@ -581,7 +578,12 @@ fn a_second_clock_for_a_live_run_refuses_to_start() {
         .stderr(Stdio::piped())
         .spawn()
         .unwrap();
-    std::thread::sleep(Duration::from_millis(500));
+    let runtime = tokio::runtime::Runtime::new().unwrap();
+    let session = runtime.block_on(async {
+        let session = client(&endpoint).await;
+        common::clock_of(&session, "dup").await;
+        session
+    });
     let second = platoon(&with_sets(
         "launch",
         &sets,
@@ -594,9 +596,7 @@ fn a_second_clock_for_a_live_run_refuses_to_start() {
         stderr(&second)
     );
     // The first run is untouched: its observer comes, and it ends well.
-    let runtime = tokio::runtime::Runtime::new().unwrap();
     let output = runtime.block_on(async {
-        let session = client(&endpoint).await;
         let _token = session
             .liveliness()
             .declare_token(platoon_messages::topics::alive("dup", "observer/test"))

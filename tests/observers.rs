@@ -40,7 +40,7 @@ async fn observe(
     zenoh::liveliness::LivelinessToken,
 ) {
     let bus = BusOptions {
-        mode: Some("client".into()),
+        mode: Some(zenoh::config::WhatAmI::Client),
         connect: vec![endpoint.to_string()],
         connect_patience: Some(Duration::from_secs(30)),
         ..BusOptions::default()
@@ -67,12 +67,12 @@ async fn observe(
 fn an_observer_holds_the_start_and_sees_every_state() {
     let endpoint = free_endpoint();
     let launcher = launch(&["duration=20", "warmup=5"], &endpoint, "observed");
-    // Without --observers this run would be over long before the observer
-    // comes.
-    std::thread::sleep(Duration::from_millis(1500));
     let seen = Arc::new(Mutex::new(BTreeSet::new()));
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let output = runtime.block_on(async {
+        // The observer comes once the run's clock is there: it holds the
+        // start, or it would miss step 0.
+        common::clock_of(&common::client(&endpoint).await, "observed").await;
         let record = seen.clone();
         let (_session, _subscriber, token) = observe(&endpoint, "observed", "test", move |s| {
             record.lock().unwrap().insert((s.id, s.step));

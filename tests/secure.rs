@@ -275,7 +275,7 @@ fn in_an_unsecured_run_a_forger_with_the_clocks_identity_can_still_end_it() {
     let runtime = tokio::runtime::Runtime::new().unwrap();
     let (output, _) = runtime.block_on(async {
         let bus = platoon_nodes::bus::BusOptions {
-            mode: Some("client".into()),
+            mode: Some(zenoh::config::WhatAmI::Client),
             connect: vec![endpoint.clone()],
             connect_patience: Some(Duration::from_secs(30)),
             ..Default::default()

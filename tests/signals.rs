@@ -5,10 +5,10 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Child, Command, Output};
+use std::process::{Command, Output};
 use std::time::{Duration, Instant};
 
-use common::{free_endpoint, platoon, stderr};
+use common::{free_endpoint, platoon, stderr, Watched, LOCKSTEP_STARTS};
 
 const SIGNALS: [(&str, i32); 3] = [("INT", 2), ("TERM", 15), ("HUP", 1)];
 
@@ -16,17 +16,17 @@ fn path_str(path: &Path) -> &str {
     path.to_str().expect("a UTF-8 path")
 }
 
-fn signal(child: &Child, name: &str) {
+fn signal(pid: u32, name: &str) {
     let status = Command::new("kill")
-        .args([&format!("-{name}"), &child.id().to_string()])
+        .args([&format!("-{name}"), &pid.to_string()])
         .status()
         .unwrap();
     assert!(status.success());
 }
 
 /// A launch of run `run` that would take hours (4 vehicles as processes,
-/// 20 otherwise).
-fn long_launch(hosting: &str, run: &str, recording: &[&str]) -> Child {
+/// 20 otherwise), once its lockstep has started.
+fn long_launch(hosting: &str, run: &str, recording: &[&str]) -> Watched {
     let vehicles = match hosting {
         "processes" => "vehicles=4",
         _ => "vehicles=20",
@@ -41,17 +41,31 @@ fn long_launch(hosting: &str, run: &str, recording: &[&str]) -> Child {
     ];
     args.extend_from_slice(recording);
     args.extend(["--set", "duration=360000", "--set", vehicles]);
-    common::spawn_platoon(&args)
+    let launch = Watched::spawn(&args);
+    launch.wait_for(LOCKSTEP_STARTS, Duration::from_secs(60));
+    launch
 }
 
-/// Waits for the child, at most `limit`.
-fn wait(mut child: Child, limit: Duration) -> Output {
+/// Waits for the command, at most `limit`.
+fn wait(mut child: Watched, limit: Duration) -> Output {
     let started = Instant::now();
-    while child.try_wait().unwrap().is_none() {
+    while child.running() {
         assert!(started.elapsed() < limit, "still running after {limit:?}");
         std::thread::sleep(Duration::from_millis(50));
     }
-    child.wait_with_output().unwrap()
+    child.wait()
+}
+
+/// More than a recording's start (header, metadata, launch file): its
+/// first chunk of steps is written (the writer hands over 256 KiB at a time).
+const FIRST_CHUNK: u64 = 64 * 1024;
+
+/// Waits until `path` holds more than `bytes`: a command that writes it is
+/// under way.
+fn wait_for_growth(path: &Path, bytes: u64) {
+    common::wait_until(&format!("{} past {bytes} bytes", path.display()), || {
+        std::fs::metadata(path).is_ok_and(|m| m.len() > bytes)
+    });
 }
 
 /// Processes whose command line names run `run`, besides `except`.
@@ -101,8 +115,7 @@ fn every_signal_stops_a_launch_cleanly_in_every_hosting() {
             let run = format!("signal-{}-{name}", hosting.replace(':', ""));
             let recording = dir.path().join(format!("{run}.mcap"));
             let child = long_launch(hosting, &run, &["--record", path_str(&recording)]);
-            std::thread::sleep(Duration::from_millis(2500));
-            signal(&child, name);
+            signal(child.id(), name);
             let output = wait(child, Duration::from_secs(20));
             let why = format!("interrupted by SIG{name}");
             assert_eq!(
@@ -124,9 +137,8 @@ fn no_child_outlives_a_killed_launcher() {
     for hosting in ["workers:2", "processes"] {
         let run = format!("sigkill-{}", hosting.replace(':', ""));
         let child = long_launch(hosting, &run, &["--no-record"]);
-        std::thread::sleep(Duration::from_millis(2500));
         assert!(processes_of(&run).len() > 1, "the children run");
-        signal(&child, "KILL");
+        signal(child.id(), "KILL");
         let output = wait(child, Duration::from_secs(5));
         assert_eq!(output.status.code(), None, "killed by a signal");
         assert_gone(&run, Duration::from_secs(10));
@@ -138,7 +150,7 @@ fn a_recorder_started_by_hand_closes_its_file_on_sigterm() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = free_endpoint();
     let recording = dir.path().join("by-hand.mcap");
-    let launch = common::spawn_platoon(&[
+    let launch = Watched::spawn(&[
         "launch",
         "launch/ring.toml",
         "--run",
@@ -149,7 +161,7 @@ fn a_recorder_started_by_hand_closes_its_file_on_sigterm() {
         "--set",
         "duration=360000",
     ]);
-    let recorder = common::spawn_platoon(&[
+    let recorder = Watched::spawn(&[
         "node",
         "recorder",
         "--run",
@@ -159,12 +171,14 @@ fn a_recorder_started_by_hand_closes_its_file_on_sigterm() {
         "--out",
         path_str(&recording),
     ]);
-    std::thread::sleep(Duration::from_millis(2500));
-    signal(&recorder, "TERM");
+    // The recorder joined the run, and its steps reach the file.
+    launch.wait_for(LOCKSTEP_STARTS, Duration::from_secs(60));
+    wait_for_growth(&recording, FIRST_CHUNK);
+    signal(recorder.id(), "TERM");
     let output = wait(recorder, Duration::from_secs(10));
     assert_eq!(output.status.code(), Some(143), "{}", stderr(&output));
     assert_closed(&recording);
-    signal(&launch, "TERM");
+    signal(launch.id(), "TERM");
     let output = wait(launch, Duration::from_secs(20));
     assert_eq!(output.status.code(), Some(143), "{}", stderr(&output));
 }
@@ -173,7 +187,7 @@ fn a_recorder_started_by_hand_closes_its_file_on_sigterm() {
 fn an_inline_run_and_a_sweep_stop_cleanly_and_a_sweep_resumes() {
     let dir = tempfile::tempdir().unwrap();
     let recording = dir.path().join("inline.mcap");
-    let child = common::spawn_platoon(&[
+    let child = Watched::spawn(&[
         "run",
         "launch/ring.toml",
         "--record",
@@ -181,8 +195,8 @@ fn an_inline_run_and_a_sweep_stop_cleanly_and_a_sweep_resumes() {
         "--set",
         "duration=3600000",
     ]);
-    std::thread::sleep(Duration::from_millis(1500));
-    signal(&child, "TERM");
+    wait_for_growth(&recording, FIRST_CHUNK);
+    signal(child.id(), "TERM");
     let output = wait(child, Duration::from_secs(20));
     assert_eq!(output.status.code(), Some(143), "{}", stderr(&output));
     assert!(stderr(&output).contains("interrupted by SIGTERM at step"));
@@ -210,9 +224,18 @@ fn an_inline_run_and_a_sweep_stop_cleanly_and_a_sweep_resumes() {
         args.iter().map(|s| s.to_string()).collect::<Vec<_>>()
     };
     let args = sweep(&["--jobs", "1"]);
-    let child = common::spawn_platoon(&args.iter().map(String::as_str).collect::<Vec<_>>());
-    std::thread::sleep(Duration::from_millis(1000));
-    signal(&child, "TERM");
+    let child = Watched::spawn(&args.iter().map(String::as_str).collect::<Vec<_>>());
+    let results = out.join("results.csv");
+    let rows = |path: &Path| {
+        std::fs::read_to_string(path)
+            .unwrap()
+            .lines()
+            .count()
+            .saturating_sub(1)
+    };
+    // The header, then a first row: the sweep is under way.
+    common::wait_until("a first row", || results.exists() && rows(&results) >= 1);
+    signal(child.id(), "TERM");
     let output = wait(child, Duration::from_secs(30));
     assert_eq!(output.status.code(), Some(143), "{}", stderr(&output));
     assert!(
@@ -220,8 +243,6 @@ fn an_inline_run_and_a_sweep_stop_cleanly_and_a_sweep_resumes() {
         "{}",
         stderr(&output)
     );
-    let rows = |path: &Path| std::fs::read_to_string(path).unwrap().lines().count() - 1;
-    let results = out.join("results.csv");
     let done = rows(&results);
     assert!(done < 60, "{done} rows: the sweep was not stopped early");
     let args = sweep(&[]);
