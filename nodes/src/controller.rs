@@ -81,24 +81,7 @@ pub async fn drive(
         let key = topics::observation(run, id);
         subscriptions.push(on_sample(session, key, move |k, p, _| answer(k, p)).await?);
     }
-    let ends = {
-        let tell = tell.clone();
-        let follow = Mutex::new(Follow::default());
-        move |_: &str, payload: &[u8], from: Option<ClockId>| {
-            let Ok(control) = codec::decode::<Control>(payload) else {
-                return;
-            };
-            let binds = control == Control::Hello;
-            if !follow.lock().is_ok_and(|mut f| f.admits(binds, from)) {
-                return;
-            }
-            match control {
-                Control::Stop => tell(News::Stop),
-                Control::Error { message } => tell(News::Error(message)),
-                _ => {}
-            }
-        }
-    };
+    let ends = run_control(tell.clone());
     subscriptions.push(on_sample(session, topics::control(run), ends).await?);
     let clock = on_departure(session, NodeName::Clock.key(run), move |_| {
         tell(News::ClockLeft)
@@ -118,4 +101,26 @@ pub async fn drive(
     let ended = verdict.ended(Some(observed.load(Ordering::Relaxed)));
     drop((subscriptions, clock, tokens));
     Ok(ended)
+}
+
+/// Hears the run's control messages from the clock it follows
+/// ([`Follow`]: its first Hello binds) and tells Stop and Error.
+fn run_control(
+    tell: impl Fn(News) + Send + Sync + 'static,
+) -> impl Fn(&str, &[u8], Option<ClockId>) + Send + Sync + 'static {
+    let follow = Mutex::new(Follow::default());
+    move |_: &str, payload: &[u8], from: Option<ClockId>| {
+        let Ok(control) = codec::decode::<Control>(payload) else {
+            return;
+        };
+        let binds = control == Control::Hello;
+        if !follow.lock().is_ok_and(|mut f| f.admits(binds, from)) {
+            return;
+        }
+        match control {
+            Control::Stop => tell(News::Stop),
+            Control::Error { message } => tell(News::Error(message)),
+            _ => {}
+        }
+    }
 }

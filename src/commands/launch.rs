@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use platoon_launch::{Hosting, LaunchOptions};
 use platoon_model::run::RunSpec;
+use platoon_model::scenario::Scenario;
 use platoon_nodes::clock::{self, ClockOptions};
 use platoon_nodes::Ended;
 use platoon_view::feed::Feed;
@@ -115,35 +116,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
     sets.extend(args.external.iter().map(|ids| format!("external={ids}")));
     let (scenario, launch_file) = shared::load_scenario(&args.file, &sets)?;
     let run = shared::run_id(args.run.as_deref(), &scenario.name)?;
-    let record = (!args.no_record).then(|| {
-        args.record
-            .clone()
-            .unwrap_or_else(|| shared::default_recording(&run))
-    });
-    let startup_timeout = match args.startup_timeout {
-        Some(seconds) => shared::timeout("startup-timeout", seconds)?,
-        None => clock::startup_timeout(scenario.vehicle_count()),
-    };
-    let outside = match &args.outside {
-        None => Vec::new(),
-        Some(text) => platoon_launch::parse_vehicles(text, scenario.vehicle_count() as usize)
-            .map_err(|e| crate::bad_input(format!("--outside {text}: {e}")))?,
-    };
-    let bus = args.bus.options(None)?;
-    let worker_config = worker_config(&args, &bus)?;
-    let options = LaunchOptions {
-        hosting: args.hosting,
-        record,
-        bus,
-        worker_config,
-        clock: ClockOptions {
-            startup_timeout,
-            step_timeout: shared::timeout("step-timeout", args.step_timeout)?,
-            observers: args.observers,
-        },
-        executable: std::env::current_exe()?,
-        outside,
-    };
+    let options = options(&args, &scenario, &run)?;
     let spec = Arc::new(RunSpec::new(run, scenario, launch_file));
     options.check(&spec)?;
     // The children's link is TLS when the launcher listens on TLS.
@@ -207,6 +180,39 @@ pub fn main(args: Args) -> anyhow::Result<()> {
         runtime.block_on(page::after_run(server, &ended, &what))?;
     }
     result
+}
+
+/// The launch options the command line gives for run `run` of `scenario`.
+fn options(args: &Args, scenario: &Scenario, run: &str) -> anyhow::Result<LaunchOptions> {
+    let record = (!args.no_record).then(|| {
+        args.record
+            .clone()
+            .unwrap_or_else(|| shared::default_recording(run))
+    });
+    let startup_timeout = match args.startup_timeout {
+        Some(seconds) => shared::timeout("startup-timeout", seconds)?,
+        None => clock::startup_timeout(scenario.vehicle_count()),
+    };
+    let outside = match &args.outside {
+        None => Vec::new(),
+        Some(text) => platoon_launch::parse_vehicles(text, scenario.vehicle_count() as usize)
+            .map_err(|e| crate::bad_input(format!("--outside {text}: {e}")))?,
+    };
+    let bus = args.bus.options(None)?;
+    let worker_config = worker_config(args, &bus)?;
+    Ok(LaunchOptions {
+        hosting: args.hosting,
+        record,
+        bus,
+        worker_config,
+        clock: ClockOptions {
+            startup_timeout,
+            step_timeout: shared::timeout("step-timeout", args.step_timeout)?,
+            observers: args.observers,
+        },
+        executable: std::env::current_exe()?,
+        outside,
+    })
 }
 
 /// What the launch prints at its end: the rate, warnings, the recording and

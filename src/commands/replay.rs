@@ -64,6 +64,29 @@ struct LiveReport {
 
 const NOTE: &str = "the recorded vehicles do not react to the live ones";
 
+/// The live vehicles' figures, as JSON or a table.
+fn print_live(report: &LiveReport, json: bool) -> anyhow::Result<()> {
+    if json {
+        outln!("{}", serde_json::to_string(report)?);
+        return Ok(());
+    }
+    let f = &report.live_figures;
+    outln!(
+        "live vehicles {:?} ({} inside the recorded traffic)",
+        report.live,
+        report.summary.strategy
+    );
+    outln!("  mean speed  {:.3} m/s", f.mean_speed);
+    outln!(
+        "  fuel        {}",
+        f.fuel_g_per_km
+            .map_or("undefined".into(), |x| format!("{x:.2} g/km"))
+    );
+    outln!("  collisions  {}", f.collisions);
+    outln!("  min gap     {:.3} m", f.min_gap);
+    Ok(())
+}
+
 pub fn main(args: Args) -> anyhow::Result<()> {
     if !(args.rate.is_finite() && args.rate >= 0.0) {
         return Err(crate::bad_input(format!(
@@ -118,25 +141,7 @@ pub fn main(args: Args) -> anyhow::Result<()> {
             live_figures: outcome.live,
             summary: outcome.summary,
         };
-        if args.json {
-            outln!("{}", serde_json::to_string(&report)?);
-            return Ok(());
-        }
-        let f = &report.live_figures;
-        outln!(
-            "live vehicles {:?} ({} inside the recorded traffic)",
-            report.live,
-            report.summary.strategy
-        );
-        outln!("  mean speed  {:.3} m/s", f.mean_speed);
-        outln!(
-            "  fuel        {}",
-            f.fuel_g_per_km
-                .map_or("undefined".into(), |x| format!("{x:.2} g/km"))
-        );
-        outln!("  collisions  {}", f.collisions);
-        outln!("  min gap     {:.3} m", f.min_gap);
-        return Ok(());
+        return print_live(&report, args.json);
     }
     let options = ReplayOptions {
         rate: args.rate,
