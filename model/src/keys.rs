@@ -123,12 +123,21 @@ pub fn tuned_laws(scenario: &Scenario) -> Vec<String> {
 pub fn markdown_table() -> String {
     let defaults = Scenario::default();
     let mut table = String::from("| key | default | meaning |\n| --- | --- | --- |\n");
+    // The lists of strategies and topologies, from their own tables.
+    let strategies = format!("`{}`", STRATEGIES.join(" "));
+    let topologies: Vec<String> = Topology::ALL
+        .iter()
+        .map(|t| format!("`{}`", t.name()))
+        .collect();
     for key in &KEYS {
+        let meaning = key
+            .meaning
+            .replace("{strategies}", &strategies)
+            .replace("{topologies}", &topologies.join(", "));
         table.push_str(&format!(
-            "| `{}` | {} | {} |\n",
+            "| `{}` | {} | {meaning} |\n",
             key.name,
             (key.show)(&defaults),
-            key.meaning
         ));
     }
     table
@@ -242,8 +251,7 @@ pub static KEYS: [Key; 56] = [
     },
     Key {
         name: "strategy",
-        meaning: "the LV-PV strategy: `CTG-CTG VTG1-VTG1 VTG2-VTG2 BS-BS CTG-CS VTG1-CTG \
-                  VTG1-CS VTG2-CTG VTG2-CS BS-CS`",
+        meaning: "the LV-PV strategy: {strategies}",
         replay: Replay::Free,
         read: |s, v| {
             s.strategy = Strategy::parse(&text(v)?)
@@ -255,7 +263,7 @@ pub static KEYS: [Key; 56] = [
     },
     Key {
         name: "topology.kind",
-        meaning: "what a CAV receives by V2V: `paper`, `pf`, `plf`, `bd`, `bdl` (see Topologies)",
+        meaning: "what a CAV receives by V2V: {topologies} (see Topologies)",
         replay: Replay::Free,
         read: |s, v| {
             s.topology = Topology::parse(&text(v)?).ok_or_else(|| {

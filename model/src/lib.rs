@@ -8,7 +8,7 @@
 //! bit.
 //!
 //! ```
-//! use platoon_model::{engine, scenario::Scenario};
+//! use platoon_model::{engine, Scenario};
 //! let mut scenario = Scenario::default();
 //! scenario.set("duration", "60").unwrap();
 //! scenario.set("warmup", "30").unwrap();
@@ -41,6 +41,18 @@ pub mod topology;
 pub mod update;
 pub mod v2v;
 pub mod waves;
+
+// The types most users of the model name, at its root.
+pub use composition::Role;
+pub use engine::{Engine, Summary};
+pub use laws::{Law, LawKind};
+pub use metrics::{Figures, Metrics};
+pub use ring::Ring;
+pub use roster::Roster;
+pub use run::RunSpec;
+pub use scenario::{Scenario, ScenarioError};
+pub use strategy::Strategy;
+pub use topology::Topology;
 
 /// Input the user got wrong that is no scenario key: a flag, an id, a
 /// file. The command line reports it with exit code 2, like a

@@ -153,6 +153,32 @@ impl RoleCounts {
     }
 }
 
+/// How one vehicle is driven, besides its place in the traffic.
+pub(crate) struct Driving {
+    /// The law tables its law's parameters come from.
+    laws: Laws,
+    /// Its actuator lag (s).
+    lag: f64,
+    /// Its CAV class, if any.
+    class: Option<String>,
+    /// Its commands come from outside.
+    external: bool,
+}
+
+impl Driving {
+    /// The paper's law parameters, no lag, no class (hand-made traffic in
+    /// tests).
+    #[cfg(test)]
+    fn paper() -> Driving {
+        Driving {
+            laws: Laws::default(),
+            lag: 0.0,
+            class: None,
+            external: false,
+        }
+    }
+}
+
 /// Every vehicle of a run, in driving order.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Roster {
@@ -191,56 +217,47 @@ impl Roster {
             )
         };
         let placements = composition::place(&types, scenario.platoon_size);
-        let mut roster = Roster::from_placements(
+        // The CAVs are dealt to the scenario's classes ([`classes::assign`]),
+        // in the order of their ids.
+        let cavs: Vec<u32> = (0..n)
+            .filter(|&id| placements[id as usize].role.is_cav())
+            .collect();
+        let mut dealt = classes::assign(&scenario.classes, &cavs, scenario.seed).into_iter();
+        Roster::from_placements(
             &placements,
             scenario.ring_length,
             scenario.strategy,
             scenario.topology,
-        );
-        roster.drive(scenario);
-        for &id in &scenario.external {
-            if let Some(vehicle) = roster.vehicles.get_mut(id as usize) {
-                vehicle.external = true;
-            }
-        }
-        roster
+            |id, role| {
+                let (laws, lag, class) = match role.is_cav() {
+                    false => (scenario.laws, 0.0, None),
+                    true => match dealt.next().map(|i| &scenario.classes[i]) {
+                        Some(class) => (
+                            class.laws(scenario.laws),
+                            class.lag(scenario.lag),
+                            Some(class.name.clone()),
+                        ),
+                        None => (scenario.laws, scenario.lag, None),
+                    },
+                };
+                Driving {
+                    laws,
+                    lag,
+                    class,
+                    external: scenario.external.contains(&id),
+                }
+            },
+        )
     }
 
-    /// Gives every vehicle its law's parameters, its lag and its class: the
-    /// CAVs are dealt to the scenario's classes ([`classes::assign`]).
-    fn drive(&mut self, scenario: &Scenario) {
-        let cavs: Vec<u32> = self
-            .vehicles
-            .iter()
-            .filter(|v| v.role.is_cav())
-            .map(|v| v.id)
-            .collect();
-        let mut dealt = classes::assign(&scenario.classes, &cavs, scenario.seed).into_iter();
-        for vehicle in &mut self.vehicles {
-            let (laws, lag, class) = match vehicle.role.is_cav() {
-                false => (scenario.laws, 0.0, None),
-                true => match dealt.next().map(|i| &scenario.classes[i]) {
-                    Some(class) => (
-                        class.laws(scenario.laws),
-                        class.lag(scenario.lag),
-                        Some(class.name.clone()),
-                    ),
-                    None => (scenario.laws, scenario.lag, None),
-                },
-            };
-            vehicle.parameters = laws.law(vehicle.law, vehicle.role);
-            vehicle.lag = lag;
-            vehicle.class = class;
-        }
-    }
-
-    /// The roster of given placements (for hand-made traffic in tests), with
-    /// the paper's law parameters and no lag.
+    /// The roster of given placements, each vehicle `driving(id, role)` as
+    /// it says, called in the order of the ids.
     pub(crate) fn from_placements(
         placements: &[composition::Placement],
         ring_length: f64,
         strategy: Strategy,
         topology: Topology,
+        mut driving: impl FnMut(u32, Role) -> Driving,
     ) -> Roster {
         let n = placements.len() as u32;
         let ring = Ring {
@@ -283,20 +300,21 @@ impl Roster {
                         });
                     }
                 }
+                let driving = driving(id, place.role);
                 Vehicle {
                     id,
                     role: place.role,
                     law,
-                    parameters: Laws::default().law(law, place.role),
-                    lag: 0.0,
-                    class: None,
+                    parameters: driving.laws.law(law, place.role),
+                    lag: driving.lag,
+                    class: driving.class,
                     platoon: place
                         .leader
                         .map(|l| leaders.binary_search(&l).expect("leader listed") as u32),
                     leader: place.leader,
                     reads: inputs.reads(id),
                     inputs,
-                    external: false,
+                    external: driving.external,
                 }
             })
             .collect();
@@ -355,6 +373,7 @@ mod tests {
             1000.0,
             Strategy::parse(strategy).unwrap(),
             topology,
+            |_, _| Driving::paper(),
         )
     }
 

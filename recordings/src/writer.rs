@@ -113,8 +113,9 @@ pub enum Channel {
 pub struct RecordingWriter<W: Write = BufWriter<File>> {
     file: PathBuf,
     writer: McapFile<W>,
-    /// Channel ids: the vehicles', then the clock's and control's.
-    channels: Vec<u16>,
+    /// Vehicles, whose states are channels 0..vehicles; the clock's and
+    /// control's channels follow.
+    vehicles: u16,
     sequence: u32,
     /// Step length (s), to name the step of a failed write.
     dt: f64,
@@ -149,7 +150,6 @@ impl<W: Write> RecordingWriter<W> {
             .map_err(failed)?;
         let run = spec.run.as_str();
         let mut schemas: Vec<Kind> = Vec::new();
-        let mut channels = Vec::with_capacity(spec.roster.ring.vehicles as usize + 2);
         let topics = (0..spec.roster.ring.vehicles)
             .map(|id| (Kind::State, topics::vehicle_state(run, id)))
             .chain([
@@ -172,12 +172,12 @@ impl<W: Write> RecordingWriter<W> {
             writer
                 .channel(channel, schema, &topic, "bincode")
                 .map_err(failed)?;
-            channels.push(channel);
         }
         Ok(RecordingWriter {
             file: path.to_path_buf(),
             writer,
-            channels,
+            // Checked above: at most MAX_RECORDED_VEHICLES.
+            vehicles: spec.roster.ring.vehicles as u16,
             sequence: 0,
             dt: spec.scenario.dt,
             last_time: 0,
@@ -203,16 +203,18 @@ impl<W: Write> RecordingWriter<W> {
         log_time: u64,
         payload: &[u8],
     ) -> Result<(), RecordingError> {
-        let vehicles = self.channels.len() - 2;
-        let index = match channel {
-            Channel::State(id) => id as usize,
-            Channel::Clock => vehicles,
-            Channel::Control => vehicles + 1,
+        let id = match channel {
+            Channel::State(id) => {
+                debug_assert!(id < u32::from(self.vehicles), "vehicle {id} has no channel");
+                id as u16
+            }
+            Channel::Clock => self.vehicles,
+            Channel::Control => self.vehicles + 1,
         };
         self.sequence = self.sequence.wrapping_add(1);
         self.last_time = log_time;
         self.writer
-            .message(self.channels[index], self.sequence, log_time, payload)
+            .message(id, self.sequence, log_time, payload)
             .map_err(|reason| self.error(reason, log_time))
     }
 
@@ -310,6 +312,6 @@ mod tests {
         assert!(!path.exists());
         // The largest that fits has the last channel id.
         let largest = RecordingWriter::create(&path, &spec(MAX_RECORDED_VEHICLES)).unwrap();
-        assert_eq!(largest.channels.last(), Some(&u16::MAX));
+        assert_eq!(largest.vehicles + 1, u16::MAX);
     }
 }
