@@ -274,6 +274,36 @@ fn a_late_command_ends_the_run_within_the_step_timeout() {
 }
 
 #[test]
+fn a_controller_whose_launcher_is_killed_ends_naming_the_step() {
+    // SIGKILL: the launcher never undeclares the clock's token; the link's
+    // end takes it away, which a watch with history hears.
+    let dir = tempfile::tempdir().unwrap();
+    let endpoint = free_endpoint();
+    let recording = dir.path().join("killed-launcher.mcap");
+    let sets = ["duration=3600", "warmup=5"];
+    let mut launch = spawn_launch(
+        &sets,
+        &["--external", "3"],
+        &endpoint,
+        "ext-launcher-killed",
+        &recording,
+    );
+    let pid = launch.id() as i32;
+    let ended = drive(&endpoint, "ext-launcher-killed", &[3], move |o, law| {
+        if o.step == 20 {
+            // SAFETY: kill(2) on the launcher this test started.
+            unsafe { libc::kill(pid, libc::SIGKILL) };
+        }
+        built_in(o, law)
+    });
+    assert_eq!(
+        ended,
+        Ended::Aborted("the clock left the run at step 20".into())
+    );
+    assert!(launch.wait().unwrap().code().is_none(), "killed");
+}
+
+#[test]
 fn a_killed_controller_ends_the_run_naming_it() {
     let dir = tempfile::tempdir().unwrap();
     let endpoint = free_endpoint();

@@ -23,7 +23,7 @@ fn the_python_client_passes_its_tests() {
     let text = String::from_utf8_lossy(&output.stderr);
     assert!(output.status.success(), "{text}");
     assert!(
-        text.contains("Ran 6 tests") && text.ends_with("OK\n"),
+        text.contains("Ran 16 tests") && text.ends_with("OK\n"),
         "{text}"
     );
 }

@@ -483,13 +483,16 @@ where
 }
 
 /// Watches liveliness tokens under `key` and calls `departed` with the key
-/// of each token that disappears (a node that left or died).
+/// of each token that disappears (a node that left or died). With history:
+/// a session that was never told of a token already there is not told
+/// either when the link to its node breaks (a launcher killed with SIGKILL
+/// was never seen to leave), only when the node undeclares it.
 pub(crate) async fn on_departure(
     session: &Session,
     key: String,
     departed: impl Fn(&str) + Send + Sync + 'static,
 ) -> anyhow::Result<zenoh::pubsub::Subscriber<()>> {
-    on_presence(session, key, false, move |key, alive| {
+    on_presence(session, key, true, move |key, alive| {
         if !alive {
             departed(key)
         }

@@ -13,6 +13,13 @@ Default reward, per step and averaged over the external vehicles:
 gap is below 2 m: follow smoothly without closing in. Pass ``reward=f`` with
 ``f(observations, action, next_observations) -> float`` (lists of
 :class:`Observation`) for your own.
+
+``reset(seed=s)`` sets the scenario's ``seed``; an unseeded reset draws one
+from ``self.np_random``. An episode ends early with :class:`RunFailed`,
+carrying the launcher's words, when the run does (its error, the launcher's
+``--step-timeout``, which is ``step_timeout``, or its clock gone), and with
+``ValueError`` for an action that is not a finite number, after ending the
+run with that error.
 """
 
 import json
@@ -22,17 +29,20 @@ import signal
 import socket
 import subprocess
 import tempfile
-import threading
 import time
 from typing import Callable, List, Optional, Sequence
 
 import gymnasium as gym
 import numpy as np
+import zenoh
 
-from . import Run, RunFailed, open_session
+from . import _open, GRACE, Run, RunFailed, finite_command, open_session, refuse_after_fork
 from .messages import Observation, decode_observation, encode_command
 
 A_MIN, A_MAX = -5.0, 1.0
+# How long the launcher has to listen and answer the handshake up to the
+# step-0 observation (its own start-up timeout is 60 s and more).
+STARTUP = 60.0
 FEATURES = (
     "v",
     "a",
@@ -106,8 +116,11 @@ class PlatoonEnv(gym.Env):
         n = len(self.ids)
         self.observation_space = gym.spaces.Box(-np.inf, np.inf, shape=(n, len(FEATURES)), dtype=np.float64)
         self.action_space = gym.spaces.Box(A_MIN, A_MAX, shape=(n,), dtype=np.float64)
-        self._process: Optional[subprocess.Popen] = None
+        # The episode's `platoon launch` process, while it runs.
+        self.launcher: Optional[subprocess.Popen] = None
         self._run: Optional[Run] = None
+        self._stdout = self._stderr = None
+        self._owner = os.getpid()
         self._workdir = tempfile.mkdtemp(prefix="platoon-env-")
         self._episode = 0
         self.recording: Optional[str] = None
@@ -115,7 +128,7 @@ class PlatoonEnv(gym.Env):
 
     # The run -------------------------------------------------------------
 
-    def _start(self, seed: Optional[int]) -> None:
+    def _start(self, seed: int) -> None:
         self._episode += 1
         port = free_port()
         endpoint = f"tcp/127.0.0.1:{port}"
@@ -126,106 +139,159 @@ class PlatoonEnv(gym.Env):
         command = [
             self.platoon, "launch", self.launch_file, "--json", "--run", run_id,
             "--listen", endpoint, "--hosting", self.hosting, "--record", self.recording,
-            "--external", ",".join(map(str, self.ids)),
+            "--external", ",".join(map(str, self.ids)), "--step-timeout", repr(float(self.step_timeout)),
         ]
-        for assignment in self.sets + ([f"seed={seed}"] if seed is not None else []):
+        for assignment in self.sets + [f"seed={seed}"]:
             command += ["--set", assignment]
         self._stdout = open(os.path.join(self._workdir, f"{run_id}.json"), "w+")
         self._stderr = open(os.path.join(self._workdir, f"{run_id}.log"), "w+")
-        self._process = subprocess.Popen(command, stdout=self._stdout, stderr=self._stderr)
-        try:
-            self._run = Run(run_id, open_session(endpoint), patience=30.0)
-        except ConnectionError:
-            raise RuntimeError(f"the run did not start: {self._log()}")
-        self.steps = self._run.steps
+        self.launcher = subprocess.Popen(command, stdout=self._stdout, stderr=self._stderr)
+        _open.add(self)  # closed, with its launcher, at the interpreter's exit
+        self._run = run = self._join(run_id, endpoint)
+        self.steps = run.steps
+        run._refuse_a_second_controller(self.ids)
         self._inbox = {i: {} for i in self.ids}
-        self._arrived = threading.Condition()
-        run = self._run
-        self._publishers = {}
-        self._subscribers = []
+        self._publishers, self._subscribers = {}, []
         for vehicle in self.ids:
-            self._publishers[vehicle] = run.session.declare_publisher(run._key("vehicle", vehicle, "command"))
+            self._publishers[vehicle] = run.session.declare_publisher(
+                run._key("vehicle", vehicle, "command"), congestion_control=zenoh.CongestionControl.BLOCK
+            )
 
             def on_observation(sample, vehicle=vehicle):
                 try:
                     o = decode_observation(sample.payload.to_bytes())
                 except ValueError:
                     return
-                with self._arrived:
+                with run._changed:
                     self._inbox[vehicle][o.step] = o
-                    self._arrived.notify_all()
+                    run._observe(o.step)
+                    run._changed.notify_all()
 
-            self._subscribers.append(run.session.declare_subscriber(run._key("vehicle", vehicle, "observation"), on_observation))
+            self._subscribers.append(
+                run.session.declare_subscriber(run._key("vehicle", vehicle, "observation"), on_observation)
+            )
+        for vehicle in self.ids:
             run.announce(f"controller/{vehicle}")
+
+    def _join(self, run_id: str, endpoint: str) -> Run:
+        """The episode's run once its launcher listens, or the launcher's own
+        error as soon as it exits (a bad scenario key: exit 2)."""
+        deadline = time.monotonic() + STARTUP
+        while True:
+            if self.launcher.poll() is not None:
+                raise RunFailed(self._launcher_ended())
+            try:
+                return Run(run_id, open_session(endpoint, patience=0), patience=STARTUP)
+            except ConnectionError:
+                if time.monotonic() > deadline:
+                    raise RunFailed(f"platoon launch did not serve run {run_id} on {endpoint} within {STARTUP} s: {self._log()}") from None
+            time.sleep(0.05)  # while the launcher starts
 
     def _log(self) -> str:
         self._stderr.flush()
         self._stderr.seek(0)
-        return self._stderr.read()[-2000:]
+        return self._stderr.read()[-2000:].strip()
 
-    def _observations(self, step: int) -> List[Observation]:
-        """Every external vehicle's observation of ``step``, as they come."""
-        deadline = time.monotonic() + self.step_timeout
-        with self._arrived:
-            while not all(step in self._inbox[i] for i in self.ids):
-                end = self._run._end
-                if end is not None and end[0] == "error":
-                    raise RunFailed(end[1])
-                if time.monotonic() > deadline or self._process.poll() is not None:
-                    raise RunFailed(f"no observation of step {step}: {self._log()}")
-                self._arrived.wait(0.05)
-            observations = [self._inbox[i].pop(step) for i in self.ids]
-            for i in self.ids:
-                for old in [s for s in self._inbox[i] if s < step]:
-                    del self._inbox[i][old]
-        return observations
+    def _launcher_ended(self) -> str:
+        code = self.launcher.wait()
+        how = f"was killed by {signal.Signals(-code).name}" if code < 0 else f"exited with code {code}"
+        return f"platoon launch {how}: {self._log()}"
+
+    def _observations(self, step: int, timeout: float) -> List[Observation]:
+        """Every external vehicle's observation of ``step``, as they come;
+        the episode ends with :class:`RunFailed` if the run does first."""
+        run, inbox = self._run, self._inbox
+
+        def arrived():
+            return all(step in inbox[i] for i in self.ids)
+
+        if not run._wait_for(arrived, timeout) and run._end == ("stop", None):
+            # Stop can overtake the last observations, which come from the
+            # hosts (docs/protocol.md section 5).
+            with run._changed:
+                run._changed.wait_for(arrived, GRACE)
+        with run._changed:
+            if arrived():
+                observations = [inbox[i].pop(step) for i in self.ids]
+                for i in self.ids:
+                    for old in [s for s in inbox[i] if s < step]:
+                        del inbox[i][old]
+                return observations
+        end = run._end
+        if end is None:
+            why = f"no observation of step {step} within {timeout} s"
+        elif end[0] == "error":
+            why = end[1]
+        else:
+            why = f"the run stopped before the observation of step {step}"
+        self._stop()
+        raise RunFailed(why)
 
     @staticmethod
     def _array(observations: List[Observation]) -> np.ndarray:
         return np.array([[getattr(o, f) for f in FEATURES] for o in observations], dtype=np.float64)
 
     def _stop(self) -> None:
-        """Ends a run still going (the recording is closed) and reads its summary."""
-        if self._process is None:
-            return
-        if self._process.poll() is None:
-            self._process.send_signal(signal.SIGINT)
-        try:
-            self._process.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self._process.kill()
-            self._process.wait()
-        self._stdout.seek(0)
-        text = self._stdout.read().strip()
-        self.summary = json.loads(text) if text else None
-        self._stdout.close()
-        self._stderr.close()
-        for subscriber in self._subscribers:
-            subscriber.undeclare()
-        self._run.close()
-        self._process = None
-        self._run = None
+        """Ends the episode: closes its session, interrupts its launcher if
+        the run is still going (SIGINT: it closes the recording), waits for
+        it and reads the summary. Safe at any point of ``_start``, and
+        again."""
+        # A run that ended (Stop, Error, its clock gone) ends its launcher.
+        ended = self._run is not None and self._run._end is not None
+        if self._run is not None:
+            self._run.close()
+            self._run = None
+        if self.launcher is not None:
+            if not ended and self.launcher.poll() is None:
+                self.launcher.send_signal(signal.SIGINT)
+            try:
+                self.launcher.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self.launcher.kill()
+                self.launcher.wait()
+            self.launcher = None
+        if self._stdout is not None:
+            self._stdout.seek(0)
+            text = self._stdout.read().strip()
+            self.summary = json.loads(text) if text else None
+            self._stdout.close()
+            self._stderr.close()
+            self._stdout = self._stderr = None
+        _open.discard(self)
 
     # Gymnasium ------------------------------------------------------------
 
     def reset(self, *, seed: Optional[int] = None, options: Optional[dict] = None):
+        refuse_after_fork()  # before anything of the parent's is touched
         super().reset(seed=seed)
         self._stop()
         self._discard()
         self.summary = None
+        if seed is None:
+            # Gymnasium's convention: unseeded episodes draw from np_random,
+            # so they differ, and an env seeded once replays its sequence.
+            seed = int(self.np_random.integers(2**32))
         self._start(seed)
         self._step = 0
-        self._last = self._observations(0)
-        return self._array(self._last), {"step": 0}
+        self._last = self._observations(0, STARTUP)
+        return self._array(self._last), {"step": 0, "seed": self._run.roster["scenario"]["seed"]}
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float64).reshape(len(self.ids))
         if self._run is None:
             raise RuntimeError("step() before reset() or after the episode ended")
+        values = np.asarray(action, dtype=object).reshape(len(self.ids))
+        try:
+            action = np.array([finite_command(v, self._step, u) for v, u in zip(self.ids, values)])
+        except ValueError as error:
+            self._run.abort(str(error))
+            self._stop()
+            raise
         for vehicle, u in zip(self.ids, action):
             self._publishers[vehicle].put(encode_command(self._step, float(u)))
         self._step += 1
-        observations = self._observations(self._step)
+        # A guard: the launcher's --step-timeout fails a stuck step first,
+        # with its own message.
+        observations = self._observations(self._step, self.step_timeout + 10.0)
         reward = float(self.reward_function(self._last, action, observations))
         self._last = observations
         truncated = self._step >= self.steps
@@ -242,6 +308,11 @@ class PlatoonEnv(gym.Env):
             os.remove(self.recording)
 
     def close(self):
+        """Ends the episode still going and removes what the environment
+        wrote but was not asked to keep. Idempotent; in a copy made by
+        fork() it leaves the parent's launcher and session alone."""
+        if os.getpid() != self._owner:
+            return
         self._stop()
         self._discard()
         shutil.rmtree(self._workdir, ignore_errors=True)

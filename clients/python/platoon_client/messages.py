@@ -76,6 +76,12 @@ def encode_command(step: int, acceleration: float) -> bytes:
     return COMMAND.pack(step, acceleration)
 
 
+def encode_error(message: str) -> bytes:
+    """``Control::Error { message }``."""
+    text = message.encode("utf-8")
+    return struct.pack("<IQ", ERROR, len(text)) + text
+
+
 def decode_control(payload: bytes):
     """``("start", steps)``, ``("stop", None)``, ``("error", message)`` or ``("hello", None)``."""
     if len(payload) < 4:

@@ -1,20 +1,28 @@
 """The Python client against the real launcher: a Python controller that
 implements the CTG law gives the built-in run's recording byte for byte, and
 the Gymnasium environment passes Gymnasium's checker and reports the summary
-that ``platoon analyze`` finds in its recording.
+that ``platoon analyze`` finds in its recording, and the client follows the
+run's lifecycle (LifecycleTest: a killed launcher, an unclosed script, a
+failed start, bad commands, a second controller, fork).
 
 Needs ``$PLATOON`` (the executable; ``cargo test`` sets it) and the ``mcap``
 package (tests/requirements.txt)."""
 
+import functools
 import json
 import os
+import re
 import subprocess
+import sys
 import tempfile
+import threading
+import time
 import unittest
 
 from mcap.reader import make_reader
 
 import platoon_client
+from platoon_client import RunFailed
 from platoon_client.env import PlatoonEnv, find_platoon, free_port
 
 ROOT = os.path.normpath(os.path.join(os.path.dirname(__file__), "..", "..", ".."))
@@ -27,6 +35,22 @@ def platoon(*args, check=True):
     if check and result.returncode != 0:
         raise AssertionError(result.stderr)
     return result
+
+
+def launch(run_id, *args):
+    """``platoon launch`` of the ring for run ``run_id``, listening on a free
+    port: the process and its endpoint."""
+    endpoint = f"tcp/127.0.0.1:{free_port()}"
+    process = subprocess.Popen(
+        [find_platoon(), "launch", RING, "--run", run_id, "--listen", endpoint, "--no-record", *args],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT)
+    return process, endpoint
+
+
+def python(script, *args, timeout=60):
+    """Runs ``script`` in a new interpreter; the timeout guards against a hang."""
+    return subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True,
+                          cwd=ROOT, timeout=timeout)
 
 
 def with_sets(*args):
@@ -146,10 +170,6 @@ class EnvironmentTest(unittest.TestCase):
             self.assertTrue(os.path.exists(recording), "a recording asked for is kept")
 
 
-if __name__ == "__main__":
-    unittest.main()
-
-
 class ControllersTest(unittest.TestCase):
     """The Stern et al. (2018) controllers against hand-computed values."""
 
@@ -185,3 +205,219 @@ class ControllersTest(unittest.TestCase):
         self.assertAlmostEqual(pi.speed(self.observation(18.5, 5.0, 6.0)), 5.25, places=12)
         # Close to the leader (alpha = 0, beta = 1): the leader's speed.
         self.assertAlmostEqual(pi.speed(self.observation(3.0, 5.0, 6.0)), 6.0, places=12)
+
+
+class LifecycleTest(unittest.TestCase):
+    """The client mirrors the run's lifecycle: it ends with the run however
+    the run ends, and never outlives or blocks its interpreter."""
+
+    SHORT = ["--set", "duration=60", "--set", "warmup=1"]
+
+    def test_drive_ends_when_the_launcher_is_killed(self):
+        launcher, endpoint = launch("py-killed", "--external", "3", *self.SHORT)
+
+        def kill_at_step_20(o):
+            if o.step == 20:
+                launcher.kill()
+            return 0.0
+
+        try:
+            with platoon_client.connect("py-killed", endpoint) as run:
+                with self.assertRaisesRegex(RunFailed, r"^the clock left the run at step 20$"):
+                    run.drive(kill_at_step_20)
+        finally:
+            launcher.kill()
+            launcher.communicate(timeout=30)
+
+    def test_an_env_step_ends_when_the_launcher_is_killed(self):
+        env = PlatoonEnv(RING, external=[3], sets=["duration=60", "warmup=1"])
+        try:
+            env.reset(seed=1)
+            for _ in range(5):
+                env.step([0.0])
+            env.launcher.kill()
+            with self.assertRaisesRegex(RunFailed, r"^the clock left the run at step 5$"):
+                env.step([0.0])
+            self.assertIsNone(env.launcher, "the episode is over")
+            with self.assertRaisesRegex(RuntimeError, "before reset"):
+                env.step([0.0])
+        finally:
+            env.close()
+
+    def test_a_script_that_leaves_its_connection_or_env_open_still_exits(self):
+        launcher, endpoint = launch("py-unclosed", "--external", "3")
+        try:
+            joined = python(
+                "import sys, platoon_client\n"
+                "run = platoon_client.connect(sys.argv[1], sys.argv[2])\n"
+                "print(run.vehicles)\n",
+                "py-unclosed", endpoint)
+            self.assertEqual((joined.returncode, joined.stdout), (0, "55\n"), joined.stderr)
+        finally:
+            launcher.kill()
+            launcher.communicate(timeout=30)
+        failed = python(
+            "import sys\n"
+            "from platoon_client.env import PlatoonEnv\n"
+            "env = PlatoonEnv(sys.argv[1], external=[3], sets=['duration=60', 'warmup=1'])\n"
+            "env.reset(seed=1)\n"
+            "env.step([0.0])\n"
+            "print(env.launcher.pid, flush=True)\n"
+            "raise RuntimeError('the script fails')\n",
+            RING)
+        self.assertEqual(failed.returncode, 1, failed.stderr)
+        self.assertIn("RuntimeError: the script fails", failed.stderr)
+        # Its launcher was ended and waited for with it.
+        with self.assertRaises(ProcessLookupError):
+            os.kill(int(failed.stdout), 0)
+
+    def test_a_normal_run_ends_without_a_traceback(self):
+        # In workers:2 the last observation and Stop take different routes.
+        launcher, endpoint = launch("py-clean", *with_sets("--external", "23", "--hosting", "workers:2"))
+        follower = subprocess.run(
+            [sys.executable, os.path.join(ROOT, "clients", "python", "examples", "ctg_follower.py"),
+             "py-clean", endpoint], capture_output=True, text=True, timeout=60)
+        _, err = launcher.communicate(timeout=60)
+        self.assertEqual(launcher.returncode, 0, err)
+        self.assertEqual((follower.returncode, follower.stdout.splitlines()[-1]), (0, "stopped"), follower.stderr)
+        episode = python(
+            "import sys\n"
+            "from platoon_client.env import PlatoonEnv\n"
+            "env = PlatoonEnv(sys.argv[1], external=[3], sets=['duration=10', 'warmup=1'])\n"
+            "env.reset(seed=1)\n"
+            "while not env.step([0.0])[3]:\n"
+            "    pass\n"
+            "env.close()\n",
+            RING)
+        self.assertEqual(episode.returncode, 0, episode.stderr)
+        for stderr in (follower.stderr, episode.stderr):
+            self.assertNotIn("Traceback", stderr)
+            self.assertNotIn("callback error", stderr)
+
+    def test_a_scenario_error_surfaces_at_once_and_close_stays_safe(self):
+        env = PlatoonEnv(RING, external=[3], sets=["no_such_key=1"])
+        started = time.monotonic()
+        with self.assertRaises(RunFailed) as failure:
+            env.reset()
+        # The launcher's own error, at once: not the 60 s start-up patience.
+        self.assertLess(time.monotonic() - started, 20)
+        self.assertRegex(str(failure.exception), r"^platoon launch exited with code 2: .*no_such_key")
+        self.assertIsNone(failure.exception.__context__, "one exception")
+        env.close()
+        env.close()
+        self.assertFalse(os.path.exists(env._workdir))
+
+    def test_the_step_timeout_is_the_launchers(self):
+        env = PlatoonEnv(RING, external=[3], sets=["duration=60", "warmup=1"], step_timeout=1.0)
+        try:
+            env.reset(seed=1)
+            env.step([0.0])  # the step-0 command: the handshake ends, the run steps
+            # No command for step 1: the launcher fails the run after 1 s.
+            env.launcher.wait(timeout=30)
+            with self.assertRaisesRegex(RunFailed, r"^step 2: no state from vehicle\(s\) \[3\] within 1s"):
+                env.step([0.0])
+        finally:
+            env.close()
+
+    def test_unseeded_resets_draw_their_seeds_from_np_random(self):
+        def seeds():
+            env = PlatoonEnv(RING, external=[3], sets=["duration=5", "warmup=1"])
+            try:
+                # As the launcher's roster gives it.
+                return [env.reset(seed=7)[1]["seed"], env.reset()[1]["seed"], env.reset()[1]["seed"]]
+            finally:
+                env.close()
+
+        first = seeds()
+        self.assertEqual(first[0], 7)
+        self.assertEqual(len(set(first)), 3, "unseeded episodes differ")
+        self.assertEqual(seeds(), first, "an env seeded once replays its sequence")
+
+    def test_a_command_that_is_not_a_number_ends_the_run(self):
+        launcher, endpoint = launch("py-nan", "--external", "3", *self.SHORT)
+        message = "the command for vehicle 3 at step 5 is nan (not a finite number)"
+        try:
+            with platoon_client.connect("py-nan", endpoint) as run:
+                with self.assertRaisesRegex(ValueError, "^" + re.escape(message) + "$"):
+                    run.drive(lambda o: float("nan") if o.step == 5 else 0.0)
+        finally:
+            _, err = launcher.communicate(timeout=60)
+        # The run failed at once, not by a step timeout. Its words are the
+        # client's Error, unless the hosts, which stop on that Error too,
+        # are heard leaving first (the clock then names them).
+        self.assertEqual(launcher.returncode, 1, err)
+        self.assertRegex(err, re.escape(message) + "|vehicles 0-54 left the run")
+        env = PlatoonEnv(RING, external=[3, 10], sets=["duration=60", "warmup=1"])
+        try:
+            for bad in (float("inf"), "1.5", None):
+                with self.subTest(bad=bad):
+                    env.reset(seed=1)
+                    env.step([0.0, 0.0])
+                    message = f"the command for vehicle 10 at step 1 is {bad!r} (not a finite number)"
+                    with self.assertRaisesRegex(ValueError, "^" + re.escape(message) + "$"):
+                        env.step([0.0, bad])
+                    self.assertIsNone(env.launcher, "the run is over, its launcher gone")
+        finally:
+            env.close()
+
+    def test_a_second_controller_for_a_vehicle_is_refused(self):
+        launcher, endpoint = launch("py-two", "--external", "3", *self.SHORT)
+        at_step_1, refused = threading.Event(), threading.Event()
+
+        def hold_at_step_1(o):
+            if o.step == 1:
+                at_step_1.set()
+                refused.wait(30)  # the run waits here until the second is refused
+            return 0.0
+
+        try:
+            with platoon_client.connect("py-two", endpoint) as first, \
+                    platoon_client.connect("py-two", endpoint) as second:
+                ended = []
+                driving = threading.Thread(target=lambda: ended.append(first.drive(hold_at_step_1)))
+                driving.start()
+                try:
+                    self.assertTrue(at_step_1.wait(30), "the first drives")
+                    # Until the first's token answers queries (Zenoh may
+                    # answer one just after a token appears without it).
+                    token = "platoon/py-two/alive/controller/3"
+                    for _ in range(100):
+                        if any(r.ok is not None for r in second.session.liveliness().get(token, timeout=1.0)):
+                            break
+                    with self.assertRaisesRegex(RuntimeError, "^another controller already drives vehicle 3$"):
+                        second.drive(lambda o: 0.0, vehicles=[3])
+                finally:
+                    refused.set()
+                    driving.join(60)
+                self.assertEqual(ended, ["stopped"], "the first drives on to the end")
+        finally:
+            _, err = launcher.communicate(timeout=60)
+        self.assertEqual(launcher.returncode, 0, err)
+
+    def test_an_env_in_a_process_forked_after_use_is_refused_and_spawn_works(self):
+        from gymnasium.vector import AsyncVectorEnv
+
+        make = functools.partial(PlatoonEnv, RING, external=[3], sets=["duration=5", "warmup=1"])
+        used = make()
+        try:
+            used.reset(seed=1)
+        finally:
+            used.close()
+        forked = AsyncVectorEnv([make], context="fork")
+        try:
+            forked.reset_async(seed=1)
+            with self.assertRaisesRegex(RuntimeError, "context='spawn'"):
+                forked.reset_wait(timeout=60)
+        finally:
+            forked.close(terminate=True)
+        spawned = AsyncVectorEnv([make], context="spawn")
+        try:
+            spawned.reset_async(seed=1)
+            observations, _ = spawned.reset_wait(timeout=60)
+            self.assertEqual(observations.shape, (1, 1, 9))
+        finally:
+            spawned.close()
+
+
+if __name__ == "__main__":
+    unittest.main()
