@@ -66,21 +66,58 @@ pub fn alive(run: &str, node: &str) -> String {
     format!("platoon/{run}/alive/{node}")
 }
 
+/// What a key of a run is: the one parser of the keys above.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topic<'a> {
+    /// `vehicle/<id>/state`.
+    State(u32),
+    /// `vehicle/<id>/observation`.
+    Observation(u32),
+    /// `vehicle/<id>/command`.
+    Command(u32),
+    /// `clock`.
+    Clock,
+    /// `control`.
+    Control,
+    /// `ready`.
+    Ready,
+    /// `roster`, and `roster/json`.
+    Roster,
+    /// `alive/<node>`, with the node's name.
+    Alive(&'a str),
+}
+
+/// What `key` is among run `run`'s keys, if it is one.
+pub fn parse<'a>(run: &str, key: &'a str) -> Option<Topic<'a>> {
+    let rest = key
+        .strip_prefix("platoon/")?
+        .strip_prefix(run)?
+        .strip_prefix('/')?;
+    if let Some(vehicle) = rest.strip_prefix("vehicle/") {
+        let (id, what) = vehicle.split_once('/')?;
+        let id = id.parse().ok()?;
+        return match what {
+            "state" => Some(Topic::State(id)),
+            "observation" => Some(Topic::Observation(id)),
+            "command" => Some(Topic::Command(id)),
+            _ => None,
+        };
+    }
+    match rest {
+        "clock" => Some(Topic::Clock),
+        "control" => Some(Topic::Control),
+        "ready" => Some(Topic::Ready),
+        "roster" | "roster/json" => Some(Topic::Roster),
+        _ => rest.strip_prefix("alive/").map(Topic::Alive),
+    }
+}
+
 /// The vehicle id in a state key, if `key` is one of `run`'s state keys.
 pub fn vehicle_of_state_key(run: &str, key: &str) -> Option<u32> {
-    vehicle_of_key(run, key, "state")
-}
-
-/// The vehicle id in a command key, if `key` is one of `run`'s command keys.
-pub fn vehicle_of_command_key(run: &str, key: &str) -> Option<u32> {
-    vehicle_of_key(run, key, "command")
-}
-
-/// The id in `platoon/<run>/vehicle/<id>/<topic>`.
-fn vehicle_of_key(run: &str, key: &str, topic: &str) -> Option<u32> {
-    let rest = key.strip_prefix("platoon/")?.strip_prefix(run)?;
-    let id = rest.strip_prefix("/vehicle/")?.strip_suffix(topic)?;
-    id.strip_suffix('/')?.parse().ok()
+    match parse(run, key)? {
+        Topic::State(id) => Some(id),
+        _ => None,
+    }
 }
 
 /// The longest run id.
@@ -127,8 +164,21 @@ mod tests {
             None
         );
         assert_eq!(observation("r1", 4), "platoon/r1/vehicle/4/observation");
-        assert_eq!(vehicle_of_command_key("r1", &command("r1", 4)), Some(4));
-        assert_eq!(vehicle_of_command_key("r1", &vehicle_state("r1", 4)), None);
+        assert_eq!(parse("r1", &command("r1", 4)), Some(Topic::Command(4)));
+        assert_eq!(
+            parse("r1", &observation("r1", 4)),
+            Some(Topic::Observation(4))
+        );
+        assert_eq!(parse("r1", &clock("r1")), Some(Topic::Clock));
+        assert_eq!(parse("r1", &control("r1")), Some(Topic::Control));
+        assert_eq!(parse("r1", &ready("r1")), Some(Topic::Ready));
+        assert_eq!(parse("r1", &roster_json("r1")), Some(Topic::Roster));
+        assert_eq!(
+            parse("r1", &alive("r1", "vehicle/3")),
+            Some(Topic::Alive("vehicle/3"))
+        );
+        assert_eq!(parse("r1", &clock("r12")), None);
+        assert_eq!(parse("r1", "platoon/r1/vehicle/4/speed"), None);
         assert!(is_valid_run_id("ring-20261212.1"));
         assert!(!is_valid_run_id("a/b"));
         assert!(!is_valid_run_id("*"));

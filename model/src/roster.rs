@@ -223,6 +223,7 @@ impl Roster {
             .filter(|&id| placements[id as usize].role.is_cav())
             .collect();
         let mut dealt = classes::assign(&scenario.classes, &cavs, scenario.seed).into_iter();
+        let external: std::collections::BTreeSet<u32> = scenario.external.iter().copied().collect();
         Roster::from_placements(
             &placements,
             scenario.ring_length,
@@ -244,7 +245,7 @@ impl Roster {
                     laws,
                     lag,
                     class,
-                    external: scenario.external.contains(&id),
+                    external: external.contains(&id),
                 }
             },
         )

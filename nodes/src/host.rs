@@ -29,6 +29,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 
+use platoon_messages::topics::Topic;
 use platoon_messages::{codec, topics, Command, Control, Observation, Ready, Tick, VehicleState};
 use platoon_model::run::RunSpec;
 use platoon_model::Kinematics;
@@ -70,24 +71,22 @@ fn decode_event(run: &str, key: &str, payload: &[u8], from: Option<ClockId>) -> 
         key: key.to_string(),
         what,
     };
-    if let Some(id) = topics::vehicle_of_state_key(run, key) {
-        match codec::decode::<VehicleState>(payload) {
+    match topics::parse(run, key) {
+        Some(Topic::State(id)) => match codec::decode::<VehicleState>(payload) {
             Ok(state) if state.id == id => Event::State(state),
             Ok(state) => malformed(format!("a state of vehicle {} on {key}", state.id)),
             Err(e) => malformed(e.to_string()),
-        }
-    } else if let Some(id) = topics::vehicle_of_command_key(run, key) {
-        codec::decode(payload)
+        },
+        Some(Topic::Command(id)) => codec::decode(payload)
             .map(|command| Event::Command { id, command })
-            .unwrap_or_else(|e| malformed(e.to_string()))
-    } else if key.ends_with("/clock") {
-        codec::decode(payload)
+            .unwrap_or_else(|e| malformed(e.to_string())),
+        Some(Topic::Clock) => codec::decode(payload)
             .map(|tick| Event::Tick(tick, from))
-            .unwrap_or_else(|e| malformed(e.to_string()))
-    } else {
-        codec::decode(payload)
+            .unwrap_or_else(|e| malformed(e.to_string())),
+        // What the host subscribes to is these and control.
+        _ => codec::decode(payload)
             .map(|control| Event::Control(control, from))
-            .unwrap_or_else(|e| malformed(e.to_string()))
+            .unwrap_or_else(|e| malformed(e.to_string())),
     }
 }
 
@@ -271,18 +270,19 @@ impl Host {
             Event::Control(Control::Error { message }, _) => answer.news.push(News::Error(message)),
             Event::ClockLeft => {
                 answer.news.push(News::ClockLeft);
-                // The clock leaves once it has every last state: after the
-                // last step it may overtake Stop.
-                if self
-                    .reached()
-                    .is_none_or(|step| step >= self.shared.spec.scenario.steps())
-                {
+                if self.vehicles.is_empty() {
                     answer.news.push(News::AllIn);
                 }
             }
             Event::Malformed { key, what } => self.malformed.note(&self.name, &key, &what),
         }
         self.settle(&mut answer);
+        // Every hosted vehicle at the last step: the host's part of it is in.
+        let last = self.shared.spec.scenario.steps();
+        if answer.states.iter().any(|(_, state)| state.step == last) && self.reached() == Some(last)
+        {
+            answer.news.push(News::AllIn);
+        }
         if answer.failure.is_some() {
             answer.clock = self.follow.clock();
         }
@@ -582,7 +582,8 @@ async fn until_over(
                 let reached = host.as_ref().and_then(|node| node.host.lock().ok()?.reached());
                 return verdict.ended(reached);
             }
-            _ = tokio::time::sleep(every), if silence.is_some() => {
+            // Once the end has begun, the rule decides, not the silence.
+            _ = tokio::time::sleep(every), if silence.is_some() && !news.borrow().begun() => {
                 let limit = silence.expect("checked");
                 if let Some(quiet) = heard.silence().filter(|&quiet| quiet > limit) {
                     return Ended::Aborted(format!(

@@ -14,8 +14,9 @@
 //! it still expects:
 //!
 //! - one that wants only the verdict ([`Wants::Verdict`]: hosts,
-//!   controllers, playback) decides at Stop or Error, or at the token's end
-//!   once its own part of the last step is in;
+//!   controllers, playback) decides at Stop or Error; after the token's end
+//!   alone it waits out the grace for them, since its own part of the last
+//!   step says nothing of the others' (the clock may still fail the step);
 //! - one that wants the data too ([`Wants::LastStep`]: the recorder,
 //!   observers) decides once every state of the last step is in.
 //!
@@ -182,7 +183,7 @@ impl RunEnd {
         }
         let deadline = self.deadline?;
         let certain = match self.wants {
-            Wants::Verdict => self.control.is_some() || self.all_in,
+            Wants::Verdict => self.control.is_some(),
             Wants::LastStep => self.all_in,
         };
         (certain || now >= deadline).then(|| self.verdict())
@@ -305,7 +306,10 @@ impl NodeName {
     /// The node a liveliness key of run `run` names, if it is one of the
     /// run's keys.
     pub fn of_key(run: &str, key: &str) -> Option<Result<NodeName, UnknownNode>> {
-        key.strip_prefix(&topics::alive(run, "")).map(str::parse)
+        match topics::parse(run, key)? {
+            topics::Topic::Alive(node) => Some(node.parse()),
+            _ => None,
+        }
     }
 
     /// As messages name it: `vehicle 2`, `vehicles 0-99`, `observer view`.
@@ -443,6 +447,23 @@ mod tests {
         let (controller, t) = after(&[ClockLeft], Wants::Verdict);
         assert_eq!(controller.settled(t), None);
         assert_eq!(controller.settled(t + GRACE), Some(Verdict::ClockLeft));
+        // Its own last step in, a controller still waits for the clock's
+        // word (the step may fail for another vehicle); without it, the
+        // run was complete.
+        let (controller, t) = after(&[AllIn, ClockLeft], Wants::Verdict);
+        assert_eq!(controller.settled(t), None);
+        assert_eq!(
+            controller.settled(t + GRACE),
+            Some(Verdict::Complete { all_in: true })
+        );
+        let (controller, t) = after(
+            &[AllIn, ClockLeft, Error("step 600".into())],
+            Wants::Verdict,
+        );
+        assert_eq!(
+            controller.settled(t),
+            Some(Verdict::Error("step 600".into()))
+        );
         // ... unless Stop comes within it.
         let (controller, t) = after(&[ClockLeft, Stop], Wants::Verdict);
         assert_eq!(

@@ -34,19 +34,29 @@ pub async fn run(
 ) -> anyhow::Result<Ended> {
     let run = spec.run.as_str();
     let (events, mut inbox) = mpsc::unbounded_channel();
-    let decode = |key: &str, payload: &[u8], from: Option<ClockId>| {
-        Some(if key.ends_with("/clock") {
-            codec::decode(payload)
-                .map(|tick| Event::Tick(tick, from))
-                .unwrap_or(Event::Malformed)
-        } else {
-            codec::decode(payload)
-                .map(|control| Event::Control(control, from))
-                .unwrap_or(Event::Malformed)
-        })
+    let run_id = spec.run.clone();
+    let decode = move |key: &str, payload: &[u8], from: Option<ClockId>| {
+        Some(
+            if topics::parse(&run_id, key) == Some(topics::Topic::Clock) {
+                codec::decode(payload)
+                    .map(|tick| Event::Tick(tick, from))
+                    .unwrap_or(Event::Malformed)
+            } else {
+                codec::decode(payload)
+                    .map(|control| Event::Control(control, from))
+                    .unwrap_or(Event::Malformed)
+            },
+        )
     };
     let mut follow = Follow::default();
-    let _clock = forward(&session, topics::clock(run), None, events.clone(), decode).await?;
+    let _clock = forward(
+        &session,
+        topics::clock(run),
+        None,
+        events.clone(),
+        decode.clone(),
+    )
+    .await?;
     let _control = forward(&session, topics::control(run), None, events, decode).await?;
     let mut publishers = Vec::new();
     for &id in &ids {

@@ -20,7 +20,8 @@ use std::sync::mpsc as std_mpsc;
 use std::sync::{Arc, Mutex};
 
 use anyhow::Context;
-use platoon_messages::{codec, topics, Control, Ready, Tick, VehicleState};
+use platoon_messages::topics::{self, Topic};
+use platoon_messages::{codec, Control, Ready, Tick, VehicleState};
 use platoon_model::run::RunSpec;
 use platoon_recordings::writer::Channel;
 use platoon_recordings::{RecordingError, RecordingWriter};
@@ -86,8 +87,6 @@ impl Batch {
 struct Recorder {
     spec: Arc<RunSpec>,
     run: String,
-    clock_key: String,
-    control_key: String,
     /// The last recorded step of each vehicle.
     last_step: Vec<Option<u64>>,
     /// Vehicles with a step-0 state, and with the last step's.
@@ -125,8 +124,6 @@ impl Recorder {
         let n = spec.roster.ring.vehicles as usize;
         Recorder {
             run: spec.run.clone(),
-            clock_key: topics::clock(&spec.run),
-            control_key: topics::control(&spec.run),
             last_step: vec![None; n],
             started: 0,
             finished: 0,
@@ -147,14 +144,11 @@ impl Recorder {
 
     /// Which of the run's channels a sample's key is, if any.
     fn channel(&self, key: &str) -> Option<Channel> {
-        if let Some(id) = topics::vehicle_of_state_key(&self.run, key) {
-            Some(Channel::State(id))
-        } else if key == self.clock_key {
-            Some(Channel::Clock)
-        } else if key == self.control_key {
-            Some(Channel::Control)
-        } else {
-            None
+        match topics::parse(&self.run, key)? {
+            Topic::State(id) => Some(Channel::State(id)),
+            Topic::Clock => Some(Channel::Clock),
+            Topic::Control => Some(Channel::Control),
+            _ => None,
         }
     }
 

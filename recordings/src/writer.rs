@@ -205,7 +205,7 @@ impl<W: Write> RecordingWriter<W> {
     ) -> Result<(), RecordingError> {
         let id = match channel {
             Channel::State(id) => {
-                debug_assert!(id < u32::from(self.vehicles), "vehicle {id} has no channel");
+                assert!(id < u32::from(self.vehicles), "vehicle {id} has no channel");
                 id as u16
             }
             Channel::Clock => self.vehicles,

@@ -270,23 +270,23 @@ class Run:
         """Waits, at most ``timeout`` s, until ``done()`` (called under the
         lock of ``_changed``) or the run's end; returns ``done()``.
 
-        Stop and Error end the run at once. The clock's token leaving ends
-        it as complete once the last step was observed, and otherwise, if
-        neither Stop nor Error comes within GRACE, as aborted
-        (nodes/src/lifecycle.rs)."""
+        Stop and Error end the run at once. After the clock's token left,
+        if neither comes within GRACE, the run was complete when its last
+        step was observed, and aborted otherwise (nodes/src/lifecycle.rs):
+        one's own last step says nothing of the others', which the clock
+        may still fail on."""
         deadline = None if timeout is None else time.monotonic() + timeout
         with self._changed:
             while not done() and self._end is None:
                 now = time.monotonic()
-                if self._clock_left is not None:
+                if self._clock_left is not None and now >= self._clock_left + GRACE:
                     step = self._observed
                     if step is not None and step >= self.steps:
                         self._finish("stop", None)
-                    elif now >= self._clock_left + GRACE:
+                    else:
                         where = "" if step is None else f" at step {step}"
                         self._finish("error", f"the clock left the run{where}")
-                    if self._end is not None:
-                        break
+                    break
                 if deadline is not None and now >= deadline:
                     break
                 grace = None if self._clock_left is None else self._clock_left + GRACE
