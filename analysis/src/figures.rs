@@ -126,9 +126,20 @@ pub fn draw(
             top,
         )?);
     }
+    let chart = vehicle_chart(&spec.roster, kind, lines, title);
+    Ok(plot::lines(out, &[chart], 1)?)
+}
+
+/// Speed or gap over time, a line per vehicle in its role's colour (each
+/// role labelled once).
+fn vehicle_chart(
+    roster: &platoon_model::Roster,
+    kind: FigureKind,
+    lines: Vec<Vec<(f64, f64)>>,
+    title: String,
+) -> Chart {
     let mut labelled = [false; 4];
-    let series = spec
-        .roster
+    let series = roster
         .vehicles
         .iter()
         .zip(lines)
@@ -146,12 +157,11 @@ pub fn draw(
     } else {
         "gap to predecessor (m)"
     };
-    let chart = Chart {
+    Chart {
         title,
         x_label: "time (s)".into(),
         y_label: y_label.into(),
         series,
         legend_left: false,
-    };
-    Ok(plot::lines(out, &[chart], 1)?)
+    }
 }

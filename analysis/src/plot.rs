@@ -274,34 +274,7 @@ pub(crate) fn space_time(
                         .map(|&(t, x)| Circle::new((t, x), 2, BLACK.filled())),
                 )
                 .map_err(|e| e.to_string())?;
-            // Colour bar.
-            let mut bar = ChartBuilder::on(&legend)
-                .margin_top(40)
-                .margin_bottom(57)
-                .margin_right(70)
-                .y_label_area_size(10)
-                .caption("m/s", ("sans-serif", 15))
-                .build_cartesian_2d(0.0..1.0, 0.0..v_max)
-                .map_err(|e| e.to_string())?;
-            bar.configure_mesh()
-                .disable_x_axis()
-                .disable_mesh()
-                .label_style(("sans-serif", 13))
-                .draw()
-                .map_err(|e| e.to_string())?;
-            let steps = 60;
-            bar.draw_series((0..steps).map(|i| {
-                let (a, b) = (
-                    v_max * i as f64 / steps as f64,
-                    v_max * (i + 1) as f64 / steps as f64,
-                );
-                Rectangle::new(
-                    [(0.0, a), (1.0, b)],
-                    speed_color(0.5 * (a + b), v_max).filled(),
-                )
-            }))
-            .map_err(|e| e.to_string())?;
-            Ok(())
+            speed_bar(&legend, v_max)
         }
     }
     render(
@@ -315,6 +288,40 @@ pub(crate) fn space_time(
             v_max,
         },
     )
+}
+
+/// The colour bar of [`speed_color`] from 0 to `v_max`, in `legend`.
+fn speed_bar<DB: DrawingBackend>(
+    legend: &DrawingArea<DB, Shift>,
+    v_max: f64,
+) -> Result<(), String> {
+    let mut bar = ChartBuilder::on(legend)
+        .margin_top(40)
+        .margin_bottom(57)
+        .margin_right(70)
+        .y_label_area_size(10)
+        .caption("m/s", ("sans-serif", 15))
+        .build_cartesian_2d(0.0..1.0, 0.0..v_max)
+        .map_err(|e| e.to_string())?;
+    bar.configure_mesh()
+        .disable_x_axis()
+        .disable_mesh()
+        .label_style(("sans-serif", 13))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    let steps = 60;
+    bar.draw_series((0..steps).map(|i| {
+        let (a, b) = (
+            v_max * i as f64 / steps as f64,
+            v_max * (i + 1) as f64 / steps as f64,
+        );
+        Rectangle::new(
+            [(0.0, a), (1.0, b)],
+            speed_color(0.5 * (a + b), v_max).filled(),
+        )
+    }))
+    .map_err(|e| e.to_string())?;
+    Ok(())
 }
 
 /// Red (0) through yellow to green (`v_max`).

@@ -73,6 +73,44 @@ fn read_messages(path: PathBuf) -> mpsc::Receiver<Result<RecordedMessage, Record
     receiver
 }
 
+/// The topics a replay publishes: the recorded run's keys under the new run
+/// id, those the filter (`--topics`) keeps.
+struct Topics {
+    recorded: String,
+    played: String,
+    filter: Option<KeyExpr<'static>>,
+}
+
+impl Topics {
+    fn new(recorded: &str, played: &str, filter: Option<&str>) -> anyhow::Result<Topics> {
+        let filter = filter
+            .map(|pattern| {
+                KeyExpr::new(pattern.to_string())
+                    .map_err(|e| BadInput(format!("--topics `{pattern}`: {e}")))
+            })
+            .transpose()?;
+        Ok(Topics {
+            recorded: format!("{}/", topics::run_prefix(recorded)),
+            played: format!("{}/", topics::run_prefix(played)),
+            filter,
+        })
+    }
+
+    /// The topic a recorded message is played on, if the filter keeps it.
+    fn played(&self, recorded: &str) -> anyhow::Result<Option<String>> {
+        let topic = match recorded.strip_prefix(&self.recorded) {
+            Some(rest) => format!("{}{rest}", self.played),
+            None => recorded.to_string(),
+        };
+        if let Some(filter) = &self.filter {
+            if !filter.intersects(&KeyExpr::new(topic.clone()).map_err(zerr)?) {
+                return Ok(None);
+            }
+        }
+        Ok(Some(topic))
+    }
+}
+
 /// Plays `path` back over Zenoh.
 pub async fn replay(
     path: &Path,
@@ -80,17 +118,9 @@ pub async fn replay(
     cancel: impl Future<Output = String>,
 ) -> anyhow::Result<ReplayReport> {
     let mut recorded = RecordingReader::open(path)?.spec().clone();
-    let old_prefix = format!("{}/", topics::run_prefix(&recorded.run));
     let run = options.run.clone().unwrap_or_else(|| recorded.run.clone());
-    let new_prefix = format!("{}/", topics::run_prefix(&run));
+    let topics = Topics::new(&recorded.run, &run, options.topics.as_deref())?;
     recorded.run = run.clone();
-    let filter = match &options.topics {
-        Some(pattern) => Some(
-            KeyExpr::new(pattern.clone())
-                .map_err(|e| anyhow::anyhow!("--topics `{pattern}`: {e}"))?,
-        ),
-        None => None,
-    };
     let session = options.bus.open().await?;
     let _roster = spec::serve(&session, &recorded).await?;
     let mut publishers: std::collections::HashMap<String, zenoh::pubsub::Publisher<'static>> =
@@ -125,15 +155,9 @@ pub async fn replay(
             if message.log_time < start_ns {
                 continue;
             }
-            let topic = match message.topic.strip_prefix(&old_prefix) {
-                Some(rest) => format!("{new_prefix}{rest}"),
-                None => message.topic.clone(),
+            let Some(topic) = topics.played(&message.topic)? else {
+                continue;
             };
-            if let Some(filter) = &filter {
-                if !filter.intersects(&KeyExpr::new(topic.clone()).map_err(zerr)?) {
-                    continue;
-                }
-            }
             if !publishers.contains_key(&topic) {
                 let publisher = lockstep_publisher(&session, topic.clone()).await?;
                 if publishers.is_empty() {

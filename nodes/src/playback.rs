@@ -35,19 +35,8 @@ pub async fn run(
     let run = spec.run.as_str();
     let (events, mut inbox) = mpsc::unbounded_channel();
     let run_id = spec.run.clone();
-    let decode = move |key: &str, payload: &[u8], from: Option<ClockId>| {
-        Some(
-            if topics::parse(&run_id, key) == Some(topics::Topic::Clock) {
-                codec::decode(payload)
-                    .map(|tick| Event::Tick(tick, from))
-                    .unwrap_or(Event::Malformed)
-            } else {
-                codec::decode(payload)
-                    .map(|control| Event::Control(control, from))
-                    .unwrap_or(Event::Malformed)
-            },
-        )
-    };
+    let decode =
+        move |key: &str, payload: &[u8], from| Some(decode_event(&run_id, key, payload, from));
     let mut follow = Follow::default();
     let _clock = forward(
         &session,
@@ -65,17 +54,8 @@ pub async fn run(
     let _presence = declare_presence(&session, run, &ids).await?;
     let ready = lockstep_publisher(&session, topics::ready(run)).await?;
     let (mut step, mut states) = steps.recv().await.context("the recording has no step 0")?;
-    let publish = |step: u64, states: &[Kinematics]| -> Vec<(usize, Vec<u8>)> {
-        ids.iter()
-            .enumerate()
-            .map(|(i, &id)| {
-                (
-                    i,
-                    codec::encode(&spec.state_message(id, step, states[id as usize])),
-                )
-            })
-            .collect()
-    };
+    let publish =
+        |step: u64, states: Vec<Kinematics>| publish_states(&publishers, &spec, &ids, step, states);
     let mut end = RunEnd::new(Wants::Verdict);
     loop {
         let Some(event) = inbox.recv().await else {
@@ -91,9 +71,7 @@ pub async fn run(
         }
         match event {
             Event::Control(Control::Hello, _) if step == 0 => {
-                for (i, message) in publish(0, &states) {
-                    publishers[i].put(message).await.map_err(zerr)?;
-                }
+                publish(0, states.clone()).await?;
                 for &id in &ids {
                     ready
                         .put(codec::encode(&Ready {
@@ -108,9 +86,7 @@ pub async fn run(
                     return Ok(Ended::Aborted(format!("the recording ends at step {step}")));
                 };
                 (step, states) = (next, next_states);
-                for (i, message) in publish(step, &states) {
-                    publishers[i].put(message).await.map_err(zerr)?;
-                }
+                publish(step, states.clone()).await?;
             }
             Event::Control(Control::Stop, _) => {
                 end.note(News::Stop, tokio::time::Instant::now());
@@ -125,4 +101,33 @@ pub async fn run(
             return Ok(verdict.ended(Some(step)));
         }
     }
+}
+
+/// A tick or control message of the run `run`, from the clock `from`.
+fn decode_event(run: &str, key: &str, payload: &[u8], from: Option<ClockId>) -> Event {
+    if topics::parse(run, key) == Some(topics::Topic::Clock) {
+        codec::decode(payload)
+            .map(|tick| Event::Tick(tick, from))
+            .unwrap_or(Event::Malformed)
+    } else {
+        codec::decode(payload)
+            .map(|control| Event::Control(control, from))
+            .unwrap_or(Event::Malformed)
+    }
+}
+
+/// Publishes the recorded `states` of step `step` of the played vehicles
+/// `ids`, each on its publisher.
+async fn publish_states(
+    publishers: &[zenoh::pubsub::Publisher<'static>],
+    spec: &RunSpec,
+    ids: &[u32],
+    step: u64,
+    states: Vec<Kinematics>,
+) -> anyhow::Result<()> {
+    for (publisher, &id) in publishers.iter().zip(ids) {
+        let message = codec::encode(&spec.state_message(id, step, states[id as usize]));
+        publisher.put(message).await.map_err(zerr)?;
+    }
+    Ok(())
 }
