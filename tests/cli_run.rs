@@ -10,20 +10,13 @@ use platoon_model::{engine, scenario::Scenario};
 fn run_json_has_the_contract_fields_and_equals_the_library() {
     let sets = ["strategy=BS-CS", "duration=300", "warmup=150", "density=40"];
     let summary = json(&platoon(&with_sets("run", &sets, &[])));
-    for key in [
-        "vehicles",
-        "cavs",
-        "roles",
-        "mean_speed",
-        "fuel_g_per_km",
-        "co2_g_per_km",
-        "nox_g_per_km",
-        "voc_g_per_km",
-        "pm_g_per_km",
-        "collisions",
-        "min_gap",
-    ] {
-        assert!(summary.get(key).is_some(), "missing {key} in {summary}");
+    // The results columns (the roles' counts under `roles`), and N.
+    for key in engine::Summary::COLUMNS.iter().chain(&["vehicles", "roles"]) {
+        let value = match *key {
+            "HV" | "LV1" | "LV2" | "PV" => summary["roles"].get(key),
+            _ => summary.get(key),
+        };
+        assert!(value.is_some(), "missing {key} in {summary}");
     }
     // N = 40, 24 CAVs in one block 16..39, S = 4: 1 LV1, 5 LV2, 18 PV.
     assert_eq!(summary["vehicles"], 40);
