@@ -11,7 +11,10 @@ fn run_json_has_the_contract_fields_and_equals_the_library() {
     let sets = ["strategy=BS-CS", "duration=300", "warmup=150", "density=40"];
     let summary = json(&platoon(&with_sets("run", &sets, &[])));
     // The results columns (the roles' counts under `roles`), and N.
-    for key in engine::Summary::COLUMNS.iter().chain(&["vehicles", "roles"]) {
+    for key in engine::Summary::COLUMNS
+        .iter()
+        .chain(&["vehicles", "roles"])
+    {
         let value = match *key {
             "HV" | "LV1" | "LV2" | "PV" => summary["roles"].get(key),
             _ => summary.get(key),

@@ -1,9 +1,12 @@
 //! Distances on the ring road (docs/model.md section 1).
 
+use serde::{Deserialize, Serialize};
+
 use crate::{Kinematics, VEHICLE_LENGTH};
 
-/// A single-lane ring road with `vehicles` vehicles indexed in driving order.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// A single-lane ring road with `vehicles` vehicles indexed in driving order
+/// (in a roster, and so in every recording: `{"length": L, "vehicles": N}`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Ring {
     /// Circumference (m).
     pub length: f64,

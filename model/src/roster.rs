@@ -183,22 +183,13 @@ impl Driving {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Roster {
     /// The ring's length and N.
-    pub ring: RingSpec,
+    pub ring: Ring,
     /// The strategy its CAVs follow.
     pub strategy: Strategy,
     /// The communication topology.
     pub topology: Topology,
     /// Every vehicle, by id.
     pub vehicles: Vec<Vehicle>,
-}
-
-/// The ring as the roster carries it (serialisable [`Ring`]).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct RingSpec {
-    /// Circumference (m).
-    pub length: f64,
-    /// N.
-    pub vehicles: u32,
 }
 
 impl Roster {
@@ -320,10 +311,7 @@ impl Roster {
             })
             .collect();
         Roster {
-            ring: RingSpec {
-                length: ring_length,
-                vehicles: n,
-            },
+            ring,
             strategy,
             topology,
             vehicles,
@@ -332,10 +320,7 @@ impl Roster {
 
     /// The ring, for distances and gaps.
     pub fn ring(&self) -> Ring {
-        Ring {
-            length: self.ring.length,
-            vehicles: self.ring.vehicles,
-        }
+        self.ring
     }
 
     /// Every vehicle's law with its parameters, by id (what an external
