@@ -17,10 +17,14 @@ use platoon_model::Kinematics;
 use tokio::sync::mpsc;
 use zenoh::Session;
 
-use crate::bus::{forward_decoded, on_departure, zerr};
+use crate::bus::{forward_decoded, on_presence, zerr};
 use crate::clock::Finished;
 use crate::lifecycle::{News, NodeName, RunEnd, Verdict, Wants};
 use crate::{ClockId, Ended, Follow, Malformed};
+
+/// How long the observer waits to be told that the run's clock is there
+/// (as `clock::has_a_clock` asks).
+const CLOCK_ANSWERS: std::time::Duration = std::time::Duration::from_millis(500);
 
 /// Steps gathered at once: a step is complete a few messages after it
 /// began, so more in flight means states of steps long gone (from before
@@ -48,10 +52,12 @@ pub async fn watch(
 ) -> anyhow::Result<Ended> {
     let run = spec.run.as_str();
     let (events, mut inbox) = mpsc::unbounded_channel();
-    let _listening = listen(session, run, events).await?;
-    // A clock that left before the watch on its token began is never
-    // heard leaving: ask.
-    if !crate::clock::has_a_clock(session, run).await? {
+    let (there, mut clock) = tokio::sync::watch::channel(false);
+    let _listening = listen(session, run, events, there).await?;
+    // The watch on the clock's token has history: a clock there now is
+    // told at once, and one that left before is never heard leaving.
+    let told = tokio::time::timeout(CLOCK_ANSWERS, clock.wait_for(|&there| there)).await;
+    if !matches!(told, Ok(Ok(_))) {
         return Ok(Ended::Aborted(format!(
             "run {run} has no clock on the bus (it is over, or not started)"
         )));
@@ -121,11 +127,13 @@ pub async fn watch(
 }
 
 /// What an observer hears of run `run`, as events: every state, tick and
-/// control message, and the clock's token leaving.
+/// control message, and the clock's token leaving; `there` is told when the
+/// clock's token is (or is already) on the network.
 async fn listen(
     session: &Session,
     run: &str,
     events: mpsc::UnboundedSender<Event>,
+    there: tokio::sync::watch::Sender<bool>,
 ) -> anyhow::Result<[zenoh::pubsub::Subscriber<()>; 4]> {
     let malformed = |key: &str, why: String| Event::Malformed(key.into(), why);
     let states = forward_decoded(
@@ -155,9 +163,19 @@ async fn listen(
         malformed,
     )
     .await?;
-    let clock = on_departure(session, NodeName::Clock.key(run), move |_| {
-        let _ = events.send(Event::ClockLeft);
-    })
+    let clock = on_presence(
+        session,
+        NodeName::Clock.key(run),
+        true,
+        move |_, alive| match alive {
+            true => {
+                let _ = there.send(true);
+            }
+            false => {
+                let _ = events.send(Event::ClockLeft);
+            }
+        },
+    )
     .await?;
     Ok([states, ticks, control, clock])
 }
